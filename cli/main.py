@@ -1,0 +1,39 @@
+"""stowbot operator CLI: one Typer app that joins one module per command group."""
+
+from __future__ import annotations
+
+import typer
+
+from cli import bench, bus, scene, status, up
+
+app = typer.Typer(
+    name="stowbot",
+    help="stowbot: mobile-manipulation services on a Zenoh bus in a SAPIEN scene.",
+    no_args_is_help=True,
+    pretty_exceptions_show_locals=False,
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        from importlib.metadata import version
+
+        typer.echo(f"stowbot {version('stowbot')}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
+    """Operator CLI."""
+
+
+app.add_typer(scene.app, name="scene", help="List, inspect and render scenes.")
+app.add_typer(bus.app, name="bus", help="Look at the bus.")
+app.add_typer(bench.app, name="bench", help="Benchmarks that print figures.")
+app.command("status")(status.status)
+app.command("up")(up.up)
+app.command("demo")(up.demo)

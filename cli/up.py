@@ -1,0 +1,6 @@
+def up() -> None:
+    """placeholder"""
+
+
+def demo() -> None:
+    """placeholder"""

@@ -1,0 +1,1 @@
+"""Shared Zenoh plumbing: keys, codec, message types, the Service base and request/reply."""

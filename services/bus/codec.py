@@ -1,0 +1,139 @@
+"""The one message codec of the bus: msgspec Structs over MessagePack.
+
+Every message type derives from :class:`Message` (tagged, so a payload names its type and
+``decode_any`` can read a key it does not know). numpy arrays travel as :class:`NDArray`:
+raw bytes plus dtype and shape, checked on decode. Decoding never trusts its input:
+anything malformed raises :class:`DecodeError`, which services count and drop.
+"""
+
+from __future__ import annotations
+
+from typing import Any, TypeVar
+
+import msgspec
+import numpy as np
+
+
+class DecodeError(ValueError):
+    """A payload that is not a valid message of the expected type."""
+
+
+_ALLOWED_DTYPES = frozenset(
+    {"uint8", "uint16", "int16", "int32", "int64", "float32", "float64", "bool"}
+)
+
+
+class NDArray(msgspec.Struct, frozen=True):
+    """A numpy array as dtype name, shape and C-order bytes."""
+
+    dtype: str
+    shape: tuple[int, ...]
+    data: bytes
+
+    def __post_init__(self) -> None:
+        if self.dtype not in _ALLOWED_DTYPES:
+            raise ValueError(f"dtype {self.dtype!r} not allowed")
+        if any(s < 0 for s in self.shape):
+            raise ValueError(f"negative dimension in shape {self.shape}")
+        expected = int(np.prod(self.shape, dtype=np.int64)) * np.dtype(self.dtype).itemsize
+        if expected != len(self.data):
+            raise ValueError(
+                f"{len(self.data)} bytes do not hold a {self.dtype} array of shape {self.shape}"
+            )
+
+    @classmethod
+    def of(cls, array: np.ndarray) -> NDArray:
+        a = np.ascontiguousarray(array)
+        return cls(dtype=a.dtype.name, shape=tuple(int(s) for s in a.shape), data=a.tobytes())
+
+    def numpy(self) -> np.ndarray:
+        """A read-only view on the bytes (no copy)."""
+        return np.frombuffer(self.data, dtype=self.dtype).reshape(self.shape)
+
+
+class Message(msgspec.Struct, tag=True, kw_only=True):
+    """Base of every bus message. The tag is the class name."""
+
+
+_encoder = msgspec.msgpack.Encoder()
+_decoders: dict[type, msgspec.msgpack.Decoder] = {}
+_registry: dict[str, type[Message]] = {}
+
+
+def register(cls: type[Message]) -> type[Message]:
+    """Class decorator: make a message type known to :func:`decode_any`."""
+    _registry[cls.__name__] = cls
+    _decoders.pop(Any, None)  # the union changes; rebuild lazily
+    return cls
+
+
+M = TypeVar("M", bound=Message)
+
+
+def encode(msg: Message) -> bytes:
+    return _encoder.encode(msg)
+
+
+def decode(data: bytes | bytearray | memoryview, type_: type[M]) -> M:
+    """Decode and validate ``data`` as ``type_``; raise DecodeError on anything else."""
+    dec = _decoders.get(type_)
+    if dec is None:
+        dec = _decoders[type_] = msgspec.msgpack.Decoder(type_)
+    try:
+        return dec.decode(data)
+    except (msgspec.ValidationError, msgspec.DecodeError, ValueError, TypeError) as exc:
+        raise DecodeError(f"invalid {type_.__name__}: {exc}") from exc
+
+
+def decode_any(data: bytes | bytearray | memoryview) -> Message:
+    """Decode a payload of any registered message type (used by ``stowbot bus echo``)."""
+    dec = _decoders.get(Any)  # type: ignore[call-overload]
+    if dec is None:
+        if not _registry:
+            raise DecodeError("no message types registered")
+        union = _registry_union()
+        dec = _decoders[Any] = msgspec.msgpack.Decoder(union)  # type: ignore[index]
+    try:
+        return dec.decode(data)
+    except (msgspec.ValidationError, msgspec.DecodeError, ValueError, TypeError) as exc:
+        raise DecodeError(f"undecodable payload: {exc}") from exc
+
+
+def _registry_union() -> Any:
+    types = tuple(_registry.values())
+    if len(types) == 1:
+        return types[0]
+    from typing import Union
+
+    return Union[types]  # noqa: UP007 - built at run time from the registry
+
+
+def summarize(msg: Message, max_items: int = 6) -> dict[str, Any]:
+    """A short, printable view of a message: arrays become 'float32[480, 640]'."""
+    out: dict[str, Any] = {"type": type(msg).__name__}
+    for field in msg.__struct_fields__:
+        out[field] = _summ(getattr(msg, field), max_items)
+    return out
+
+
+def _summ(value: Any, max_items: int) -> Any:
+    if isinstance(value, NDArray):
+        a = value.numpy()
+        s = f"{value.dtype}{list(value.shape)}"
+        if a.size and a.dtype != np.bool_ and a.size <= 16:
+            s += f" {np.array2string(a.ravel(), precision=3, separator=',')}"
+        elif a.size:
+            s += f" min={a.min():.3g} max={a.max():.3g}"
+        return s
+    if isinstance(value, Message):
+        return summarize(value, max_items)
+    if isinstance(value, msgspec.Struct):
+        return {f: _summ(getattr(value, f), max_items) for f in value.__struct_fields__}
+    if isinstance(value, (list, tuple)):
+        items = [_summ(v, max_items) for v in value[:max_items]]
+        if len(value) > max_items:
+            items.append(f"... ({len(value)} items)")
+        return items
+    if isinstance(value, float):
+        return round(value, 4)
+    return value

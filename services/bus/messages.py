@@ -1,0 +1,173 @@
+"""Message types on the bus. Each is a tagged msgspec Struct, validated on decode.
+
+Conventions: SI units with the unit in the name; poses are 4x4 float64 homogeneous transforms
+``<frame>_to_world``; camera frames use the OpenCV convention (x right, y down, z forward).
+"""
+
+from __future__ import annotations
+
+import enum
+
+import msgspec
+
+from services.bus.codec import Message, NDArray, register
+
+
+class Header(msgspec.Struct, kw_only=True):
+    stamp_s: float  # sim time of the data
+    seq: int = 0
+    frame_id: str = "world"
+
+
+# --- sim host ---------------------------------------------------------------------------
+@register
+class Clock(Message):
+    sim_time_s: float
+    step: int
+    dt_s: float
+    paused: bool
+    realtime_factor: float  # measured sim seconds per wall second
+
+
+class SimOp(enum.Enum):
+    STATUS = "status"
+    PAUSE = "pause"
+    RESUME = "resume"
+    STEP = "step"
+    RESET = "reset"
+
+
+@register
+class SimCommand(Message):
+    op: SimOp
+    steps: int = 0  # for STEP (while paused)
+    seed: int | None = None  # for RESET; None keeps the current seed
+
+    def __post_init__(self) -> None:
+        if self.steps < 0 or self.steps > 1_000_000:
+            raise ValueError(f"steps must be in [0, 1e6], got {self.steps}")
+
+
+@register
+class SimStatus(Message):
+    scene: str
+    seed: int
+    sim_time_s: float
+    step: int
+    paused: bool
+    physics_hz: float
+    cameras: list[str] = []
+    lidars: list[str] = []
+    robot: str = ""
+
+
+@register
+class JointState(Message):
+    header: Header
+    names: list[str]
+    positions: list[float]
+    velocities: list[float]
+
+
+@register
+class JointTargets(Message):
+    """Position targets for named joints, reached by interpolating over ``duration_s``."""
+
+    names: list[str]
+    positions: list[float]
+    duration_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if len(self.names) != len(self.positions):
+            raise ValueError(f"{len(self.names)} names but {len(self.positions)} positions")
+        if self.duration_s < 0:
+            raise ValueError("duration_s must be >= 0")
+
+
+@register
+class BaseGoal(Message):
+    """Move the mobile base to a planar pose in the world frame."""
+
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    max_speed_m_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not (0 < self.max_speed_m_s <= 2.0):
+            raise ValueError(f"max_speed_m_s must be in (0, 2], got {self.max_speed_m_s}")
+
+
+# --- sensors ----------------------------------------------------------------------------
+@register
+class RGBDFrame(Message):
+    header: Header
+    camera: str
+    rgb: NDArray  # uint8 [H, W, 3]
+    depth_m: NDArray  # float32 [H, W]; 0 where nothing was hit within far_m
+    intrinsics: NDArray  # float64 [3, 3] pinhole K
+    camera_to_world: NDArray  # float64 [4, 4], OpenCV camera frame
+    near_m: float
+    far_m: float
+
+    def __post_init__(self) -> None:
+        if len(self.rgb.shape) != 3 or self.rgb.shape[2] != 3 or self.rgb.dtype != "uint8":
+            raise ValueError(f"rgb must be uint8 [H, W, 3], got {self.rgb.dtype}{self.rgb.shape}")
+        if self.depth_m.shape != self.rgb.shape[:2] or self.depth_m.dtype != "float32":
+            raise ValueError(f"depth_m must be float32 {list(self.rgb.shape[:2])}")
+        if self.intrinsics.shape != (3, 3) or self.camera_to_world.shape != (4, 4):
+            raise ValueError("intrinsics must be [3, 3] and camera_to_world [4, 4]")
+
+
+@register
+class CaptureRequest(Message):
+    """Ask a camera for a frame rendered now."""
+
+
+@register
+class LidarScan(Message):
+    header: Header
+    lidar: str
+    angle_min_rad: float
+    angle_increment_rad: float
+    range_min_m: float
+    range_max_m: float
+    ranges_m: NDArray  # float32 [N]; inf where no return within range_max_m
+    lidar_to_world: NDArray  # float64 [4, 4]; the scan plane is the sensor's x-y plane
+
+    def __post_init__(self) -> None:
+        if len(self.ranges_m.shape) != 1 or self.ranges_m.dtype != "float32":
+            raise ValueError("ranges_m must be float32 [N]")
+        if self.lidar_to_world.shape != (4, 4):
+            raise ValueError("lidar_to_world must be [4, 4]")
+
+
+# --- service plumbing -------------------------------------------------------------------
+@register
+class Health(Message):
+    service: str
+    robot: str
+    pid: int
+    uptime_s: float
+    msgs_in: int
+    msgs_out: int
+    decode_errors: int
+    info: dict[str, str | int | float | bool] = {}
+
+
+@register
+class HealthRequest(Message):
+    pass
+
+
+@register
+class Ack(Message):
+    detail: str = ""
+
+
+@register
+class ErrorReply(Message):
+    """A typed error answer from a queryable: ``code`` is machine-readable."""
+
+    code: str  # "bad_request", "timeout", "unavailable", "internal", ...
+    message: str

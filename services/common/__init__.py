@@ -1,0 +1,1 @@
+"""Small utilities shared by services and the CLI (YAML with line-aware errors, atomic writes)."""

@@ -1,0 +1,1 @@
+"""LiDAR service: 2D scans by raycasting in the sim host's scene."""

@@ -1,0 +1,251 @@
+"""The sim host: owns the SAPIEN scene and its clock, and runs the sensor services inside it.
+
+Only this process touches SAPIEN. Everything arriving from the bus (joint targets, base goals,
+control commands, capture requests) is queued by Zenoh's threads and applied on the sim thread
+between physics steps, so the scene is never used concurrently.
+
+Published: ``stowbot/sim/clock`` (Clock) and ``<robot>/joint_state`` at ``state_rate_hz`` of sim
+time; camera and LiDAR topics by their services. Queryable: ``stowbot/sim/control``
+(SimCommand -> SimStatus). Subscribed: ``<robot>/arm/joint_targets``, ``<robot>/base/goal``.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from dataclasses import dataclass
+
+import zenoh
+
+from services.bus import keys
+from services.bus.config import BusConfig
+from services.bus.messages import (
+    BaseGoal,
+    Clock,
+    Header,
+    JointState,
+    JointTargets,
+    SimCommand,
+    SimOp,
+    SimStatus,
+)
+from services.bus.rpc import QueuedServer, RpcError
+from services.bus.service import Service
+from services.camera.driver import CameraDriver
+from services.camera.service import CameraService
+from services.lidar.driver import LidarDriver
+from services.lidar.service import LidarService
+from services.sim.spec import Scene, load_scene
+from services.sim.world import World, build_world, settle
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(kw_only=True)
+class SimHostConfig:
+    scene: str = "home_tidyup"
+    seed: int | None = None  # None: the scene file's seed
+    realtime_factor: float = 1.0  # target sim/wall speed; 0 = as fast as possible
+    state_rate_hz: float = 50.0
+    start_paused: bool = False
+    settle_s: float = 0.5  # let dropped objects come to rest before the clock starts
+
+    def __post_init__(self) -> None:
+        if self.realtime_factor < 0:
+            raise ValueError("realtime_factor must be >= 0")
+        if not (0 < self.state_rate_hz <= 500):
+            raise ValueError("state_rate_hz must be in (0, 500]")
+
+
+class SimHost(Service):
+    def __init__(
+        self,
+        config: SimHostConfig,
+        *,
+        robot: str = keys.DEFAULT_ROBOT,
+        session: zenoh.Session | None = None,
+        bus: BusConfig | None = None,
+    ):
+        super().__init__("sim", robot=robot, session=session, config=bus)
+        self.config = config
+        self.scene_spec: Scene = load_scene(config.scene)
+        self.world: World = self._build(config.seed)
+        self.cameras: list[CameraService] = []
+        self.lidars: list[LidarService] = []
+        self._inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self._control: QueuedServer | None = None
+        self._paused = config.start_paused
+        self._pending_steps = 0
+        self._step = 0
+        self._sim_time_s = 0.0
+        self._next_state_s = 0.0
+        self._rtf = 0.0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    # --- world ---------------------------------------------------------------------------
+    def _build(self, seed: int | None) -> World:
+        world = build_world(self.scene_spec, seed)
+        settle(world, self.config.settle_s)
+        return world
+
+    def _drivers(self) -> tuple[list[CameraDriver], list[LidarDriver]]:
+        w = self.world
+        cams = [CameraDriver(w, c) for c in [*w.spec.robot.cameras, *w.spec.cameras]]
+        lidars = [
+            LidarDriver(w, s, seed=w.seed * 1000 + i)
+            for i, s in enumerate([*w.spec.robot.lidars, *w.spec.lidars])
+        ]
+        return cams, lidars
+
+    # --- service lifecycle -------------------------------------------------------------
+    def on_start(self) -> None:
+        cams, lidars = self._drivers()
+        self.cameras = [CameraService(d, robot=self.robot, session=self.session) for d in cams]
+        self.lidars = [LidarService(d, robot=self.robot, session=self.session) for d in lidars]
+        for s in (*self.cameras, *self.lidars):
+            s.start()
+        self._control = self.queued_server(keys.SIM_CONTROL, SimCommand)
+        self.subscribe(keys.joint_targets(self.robot), JointTargets, self._inbox.put)
+        self.subscribe(keys.base_goal(self.robot), BaseGoal, self._inbox.put)
+
+    def on_stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=5.0)
+        for s in (*self.cameras, *self.lidars):
+            s.stop()
+
+    def health_info(self) -> dict[str, str | int | float | bool]:
+        return {
+            "scene": self.scene_spec.name,
+            "seed": self.world.seed,
+            "sim_time_s": round(self._sim_time_s, 3),
+            "paused": self._paused,
+            "rtf": round(self._rtf, 2),
+        }
+
+    def status(self) -> SimStatus:
+        return SimStatus(
+            scene=self.scene_spec.name,
+            seed=self.world.seed,
+            sim_time_s=self._sim_time_s,
+            step=self._step,
+            paused=self._paused,
+            physics_hz=self.scene_spec.physics_hz,
+            cameras=[c.driver.spec.name for c in self.cameras],
+            lidars=[s.driver.spec.name for s in self.lidars],
+            robot=self.robot,
+        )
+
+    # --- commands (sim thread) -----------------------------------------------------------
+    def _on_control(self, cmd: SimCommand) -> SimStatus:
+        if cmd.op is SimOp.PAUSE:
+            self._paused = True
+        elif cmd.op is SimOp.RESUME:
+            self._paused = False
+        elif cmd.op is SimOp.STEP:
+            if not self._paused:
+                raise RpcError("bad_request", "step needs the sim paused (send pause first)")
+            self._advance(cmd.steps)
+        elif cmd.op is SimOp.RESET:
+            self._reset(self.world.seed if cmd.seed is None else cmd.seed)
+        return self.status()
+
+    def _reset(self, seed: int) -> None:
+        self.world = self._build(seed)
+        cams, lidars = self._drivers()
+        for svc, d in zip(self.cameras, cams, strict=True):
+            svc.driver = d
+            svc.reset_schedule()
+        for svc, d in zip(self.lidars, lidars, strict=True):
+            svc.driver = d
+            svc.reset_schedule()
+        self._step, self._sim_time_s, self._next_state_s = 0, 0.0, 0.0
+
+    def _apply(self, msg: JointTargets | BaseGoal) -> None:
+        robot = self.world.robot
+        if robot is None:
+            log.warning("scene has no robot; dropped %s", type(msg).__name__)
+            return
+        try:
+            if isinstance(msg, JointTargets):
+                robot.command(msg.names, msg.positions, self._sim_time_s, msg.duration_s)
+            else:
+                robot.drive_base(msg.x_m, msg.y_m, msg.yaw_rad, msg.max_speed_m_s)
+        except KeyError as exc:
+            log.warning("dropped %s: %s", type(msg).__name__, exc)
+
+    # --- the loop --------------------------------------------------------------------------
+    def _advance(self, steps: int) -> None:
+        dt = self.world.dt_s
+        for _ in range(steps):
+            if self.world.robot is not None:
+                self.world.robot.update(self._sim_time_s, dt)
+            self.world.scene.step()
+            self._step += 1
+            self._sim_time_s = self._step * dt
+            self._publish_state()
+            for s in (*self.cameras, *self.lidars):
+                s.tick(self._sim_time_s)
+
+    def _publish_state(self) -> None:
+        if self._sim_time_s + 1e-9 < self._next_state_s:
+            return
+        self._next_state_s = self._sim_time_s + 1.0 / self.config.state_rate_hz
+        self.publish(
+            keys.SIM_CLOCK,
+            Clock(sim_time_s=self._sim_time_s, step=self._step, dt_s=self.world.dt_s,
+                  paused=self._paused, realtime_factor=self._rtf),
+        )
+        robot = self.world.robot
+        if robot is not None:
+            self.publish(
+                keys.joint_state(self.robot),
+                JointState(
+                    header=Header(stamp_s=self._sim_time_s, seq=self._step, frame_id="robot"),
+                    names=robot.joint_names,
+                    positions=robot.qpos().tolist(),
+                    velocities=robot.qvel().tolist(),
+                ),
+            )
+
+    def spin_once(self) -> None:
+        """Handle queued bus input, then advance one physics step unless paused."""
+        while True:
+            try:
+                self._apply(self._inbox.get_nowait())
+            except queue.Empty:
+                break
+        assert self._control is not None
+        self._control.poll(self._on_control)
+        if self._paused:
+            for s in self.cameras:  # capture requests are answered while paused too
+                s.tick(self._sim_time_s)
+            time.sleep(0.002)
+            return
+        self._advance(1)
+
+    def run(self) -> None:
+        """Run the sim loop on this thread until stop() (or a signal via run_forever)."""
+        wall0, sim0 = time.perf_counter(), self._sim_time_s
+        rtf_wall, rtf_sim = wall0, sim0
+        while not self._stop.is_set():
+            self.spin_once()
+            now = time.perf_counter()
+            if now - rtf_wall >= 1.0:
+                self._rtf = (self._sim_time_s - rtf_sim) / (now - rtf_wall)
+                rtf_wall, rtf_sim = now, self._sim_time_s
+            if self.config.realtime_factor > 0 and not self._paused:
+                ahead = (self._sim_time_s - sim0) / self.config.realtime_factor - (now - wall0)
+                if ahead > 0.002:
+                    time.sleep(ahead)
+                elif ahead < -0.5:  # cannot keep up: do not try to catch up later
+                    wall0, sim0 = now, self._sim_time_s
+
+    def run_in_thread(self) -> threading.Thread:
+        self._thread = threading.Thread(target=self.run, name="sim-host", daemon=True)
+        self._thread.start()
+        return self._thread

@@ -1,0 +1,142 @@
+"""Seeded object layouts: where each object of a scene starts, and in which posture.
+
+Plain numpy: given the scene spec, the catalog and a seed, return a pose per object. The sim
+host turns these into actors; the evaluator reads the postures back as ground truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.sim.geometry import rot_x, rot_y, rot_z, rpy_to_matrix
+from services.sim.spec import Category, ObjectModel, Part, Posture, Scene, Shape
+
+NON_DEFAULT_CHOICES = {
+    # A can or box upside down looks (and rests) like its default posture: only lying counts.
+    Category.CAN: (Posture.LYING,),
+    Category.BOX: (Posture.LYING, Posture.LYING_OTHER),
+    Category.BOTTLE: (Posture.LYING, Posture.LYING_OTHER, Posture.UPSIDE_DOWN),
+    Category.OTHERS: (Posture.LYING, Posture.LYING_OTHER, Posture.UPSIDE_DOWN),
+}
+
+
+@dataclass(kw_only=True, frozen=True)
+class PlacedObject:
+    name: str
+    type: str
+    posture: Posture
+    rotation: np.ndarray  # 3x3, object frame -> world
+    position_m: np.ndarray  # object frame origin in the world
+    support: str  # "floor" or a furniture name
+
+
+def posture_rotation(posture: Posture, yaw_rad: float) -> np.ndarray:
+    tilt = {
+        Posture.DEFAULT: np.eye(3),
+        Posture.DEFAULT_ROTATED: np.eye(3),
+        Posture.LYING: rot_x(np.pi / 2),
+        Posture.LYING_OTHER: rot_y(np.pi / 2),
+        Posture.UPSIDE_DOWN: rot_x(np.pi),
+    }[posture]
+    return rot_z(yaw_rad) @ tilt
+
+
+def part_points(part: Part, n: int = 24) -> np.ndarray:
+    """Points on a part's hull in the object frame (box corners, cylinder rim circles)."""
+    if part.shape is Shape.BOX:
+        h = np.asarray(part.size_m) / 2
+        pts = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * h
+    else:
+        a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+        ring = np.stack([np.cos(a), np.sin(a)], 1) * part.radius_m
+        hz = part.height_m / 2
+        pts = np.concatenate([np.c_[ring, np.full(n, -hz)], np.c_[ring, np.full(n, hz)]])
+    r = rpy_to_matrix(np.deg2rad(part.rpy_deg))
+    return pts @ r.T + np.asarray(part.xyz_m)
+
+
+def model_points(model: ObjectModel) -> np.ndarray:
+    return np.concatenate([part_points(p) for p in model.parts])
+
+
+def footprint_radius_m(model: ObjectModel, rotation: np.ndarray) -> float:
+    pts = model_points(model) @ rotation.T
+    return float(np.max(np.hypot(pts[:, 0], pts[:, 1])))
+
+
+def rest_height_m(model: ObjectModel, rotation: np.ndarray) -> float:
+    """Height of the object origin above its support when resting in this rotation."""
+    return float(-np.min((model_points(model) @ rotation.T)[:, 2]))
+
+
+def sample_layout(
+    scene: Scene,
+    catalog: dict[str, ObjectModel],
+    seed: int,
+    support_heights_m: dict[str, float],
+    support_centers_m: dict[str, tuple[float, float]],
+) -> list[PlacedObject]:
+    rng = np.random.default_rng(seed)
+    n = len(scene.objects)
+    random_posture = [i for i, o in enumerate(scene.objects) if o.posture is None]
+    non_default = set(
+        rng.choice(random_posture, size=min(scene.non_default_count, len(random_posture)), replace=False)
+        .tolist()
+    )
+    placed: list[PlacedObject] = []
+    taken: list[tuple[float, float, float]] = []  # x, y, radius of objects on the search floor
+    for i, spec in enumerate(scene.objects):
+        model = catalog[spec.type]
+        if spec.posture is not None:
+            posture = spec.posture
+        elif i in non_default:
+            choices = NON_DEFAULT_CHOICES[model.category]
+            posture = choices[int(rng.integers(len(choices)))]
+        else:
+            posture = (Posture.DEFAULT, Posture.DEFAULT_ROTATED)[int(rng.integers(2))]
+        yaw = np.deg2rad(spec.pose.yaw_deg) if spec.pose else float(rng.uniform(-np.pi, np.pi))
+        rotation = posture_rotation(posture, yaw)
+        support = spec.support or "floor"
+        if support != "floor" and support not in support_heights_m:
+            raise ValueError(f"object {spec.name or spec.type!r} is on unknown furniture {support!r}")
+        base_z = support_heights_m.get(support, 0.0)
+        if spec.pose is not None:
+            cx, cy = support_centers_m.get(support, (0.0, 0.0))
+            xy = np.array([cx + spec.pose.x_m, cy + spec.pose.y_m])
+        else:
+            xy = _free_spot(scene, model, rotation, taken, rng)
+        radius = footprint_radius_m(model, rotation)
+        taken.append((float(xy[0]), float(xy[1]), radius))
+        z = base_z + rest_height_m(model, rotation) + 0.002
+        placed.append(
+            PlacedObject(
+                name=spec.name or f"{spec.type}_{i}",
+                type=spec.type,
+                posture=posture,
+                rotation=rotation,
+                position_m=np.array([xy[0], xy[1], z]),
+                support=support,
+            )
+        )
+    if len({p.name for p in placed}) != n:
+        raise ValueError("object names in a scene must be unique")
+    return placed
+
+
+def _free_spot(scene, model, rotation, taken, rng, tries: int = 500) -> np.ndarray:
+    area = scene.search_area
+    assert area is not None
+    radius = footprint_radius_m(model, rotation)
+    half = np.asarray(area.size_m) / 2 - radius
+    if np.any(half <= 0):
+        raise ValueError(f"search area {area.size_m} is too small for an object of radius {radius:.3f} m")
+    for _ in range(tries):
+        xy = np.asarray(area.center_m) + rng.uniform(-half, half)
+        if all(np.hypot(xy[0] - x, xy[1] - y) >= r + radius + area.min_separation_m for x, y, r in taken):
+            return xy
+    raise ValueError(
+        f"could not place {len(taken) + 1} objects {area.min_separation_m} m apart in a "
+        f"{area.size_m[0]} x {area.size_m[1]} m search area; enlarge it or lower min_separation_m"
+    )

@@ -1,0 +1,195 @@
+"""The robot in the sim: Fetch from mani-skill's assets, PD joint drives, a driven mobile base.
+
+Fetch's URDF (as shipped by mani-skill) carries planar base joints ``root_x_axis_joint``,
+``root_y_axis_joint`` and ``root_z_rotation_joint``; the base is moved by driving them, so the
+whole robot is one articulation with a fixed root. The gripper's finger joints are widened at
+load time from 0.05 m to ``opening_m / 2`` each, so that the tidy-up paper's coffee can (Ø102 mm,
+the HSR opens ~135 mm) can be held; this is the only change to the upstream model.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+from dataclasses import dataclass, field
+
+import numpy as np
+import sapien
+
+BASE_JOINTS = ("root_x_axis_joint", "root_y_axis_joint", "root_z_rotation_joint")
+FINGER_JOINTS = ("r_gripper_finger_joint", "l_gripper_finger_joint")
+HEAD_JOINTS = ("head_pan_joint", "head_tilt_joint")
+ARM_JOINTS = (
+    "torso_lift_joint",
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "upperarm_roll_joint",
+    "elbow_flex_joint",
+    "forearm_roll_joint",
+    "wrist_flex_joint",
+    "wrist_roll_joint",
+)
+TCP_LINK = "gripper_link"  # its origin lies between the finger pads
+
+# Arm folded beside the body, out of the head camera's view; head tilted to the floor ahead.
+STOW_QPOS = {
+    "torso_lift_joint": 0.30,
+    "shoulder_pan_joint": 1.32,
+    "shoulder_lift_joint": 1.40,
+    "upperarm_roll_joint": -0.20,
+    "elbow_flex_joint": 1.72,
+    "forearm_roll_joint": 0.0,
+    "wrist_flex_joint": 1.66,
+    "wrist_roll_joint": 0.0,
+    "head_pan_joint": 0.0,
+    "head_tilt_joint": 0.85,
+    "r_gripper_finger_joint": 0.04,
+    "l_gripper_finger_joint": 0.04,
+}
+
+# (stiffness, damping, force limit) per joint group; values measured to hold a grasp at 500 Hz.
+DRIVES = {
+    "base": (1e5, 2e4, 1e5),
+    "arm": (3e3, 3e2, 300.0),
+    "head": (1e3, 1e2, 100.0),
+    "finger": (1e4, 3e2, 200.0),
+}
+
+
+def fetch_urdf_path() -> str:
+    path = importlib.resources.files("mani_skill") / "assets/robots/fetch/fetch.urdf"
+    if not path.is_file():
+        raise FileNotFoundError(f"Fetch model not found at {path}; is mani-skill installed?")
+    return str(path)
+
+
+@dataclass(kw_only=True)
+class BaseMotion:
+    """A straight-line move of the base joints toward a goal at a bounded speed."""
+
+    goal: np.ndarray  # x, y, yaw
+    max_speed_m_s: float
+    max_yaw_rate_rad_s: float = 1.0
+
+
+@dataclass(kw_only=True)
+class Trajectory:
+    """Linear interpolation of joint targets over a duration (sim time)."""
+
+    indices: np.ndarray
+    start: np.ndarray
+    goal: np.ndarray
+    t0_s: float
+    duration_s: float
+
+    def at(self, t_s: float) -> np.ndarray:
+        if self.duration_s <= 0:
+            return self.goal
+        a = float(np.clip((t_s - self.t0_s) / self.duration_s, 0.0, 1.0))
+        a = a * a * (3 - 2 * a)  # smoothstep: zero velocity at both ends
+        return self.start + a * (self.goal - self.start)
+
+
+@dataclass(kw_only=True)
+class Robot:
+    articulation: sapien.physx.PhysxArticulation
+    joint_names: list[str]
+    targets: np.ndarray
+    trajectories: list[Trajectory] = field(default_factory=list)
+    base_motion: BaseMotion | None = None
+
+    @property
+    def links(self) -> dict[str, sapien.physx.PhysxArticulationLinkComponent]:
+        return {link.name: link for link in self.articulation.get_links()}
+
+    def index(self, name: str) -> int:
+        try:
+            return self.joint_names.index(name)
+        except ValueError:
+            raise KeyError(f"robot has no joint {name!r}") from None
+
+    def qpos(self) -> np.ndarray:
+        return self.articulation.get_qpos()
+
+    def qvel(self) -> np.ndarray:
+        return self.articulation.get_qvel()
+
+    def command(self, names: list[str], positions: list[float], now_s: float, duration_s: float) -> None:
+        idx = np.array([self.index(n) for n in names], dtype=int)
+        limits = np.array([self.articulation.get_active_joints()[i].get_limits()[0] for i in idx])
+        goal = np.clip(np.asarray(positions, float), limits[:, 0], limits[:, 1])
+        self.trajectories = [t for t in self.trajectories if not set(t.indices) & set(idx)]
+        self.trajectories.append(
+            Trajectory(indices=idx, start=self.targets[idx].copy(), goal=goal, t0_s=now_s, duration_s=duration_s)
+        )
+
+    def drive_base(self, x_m: float, y_m: float, yaw_rad: float, max_speed_m_s: float) -> None:
+        self.base_motion = BaseMotion(goal=np.array([x_m, y_m, yaw_rad]), max_speed_m_s=max_speed_m_s)
+
+    def update(self, now_s: float, dt_s: float) -> None:
+        """Advance trajectories and base motion; set drive targets and gravity compensation."""
+        for traj in self.trajectories:
+            self.targets[traj.indices] = traj.at(now_s)
+        self.trajectories = [t for t in self.trajectories if now_s < t.t0_s + t.duration_s]
+        if self.base_motion is not None:
+            self._step_base(dt_s)
+        for joint, target in zip(self.articulation.get_active_joints(), self.targets, strict=True):
+            joint.set_drive_target(float(target))
+        self.articulation.set_qf(
+            self.articulation.compute_passive_force(gravity=True, coriolis_and_centrifugal=True)
+        )
+
+    def _step_base(self, dt_s: float) -> None:
+        bm = self.base_motion
+        assert bm is not None
+        idx = [self.index(n) for n in BASE_JOINTS]
+        cur = self.targets[idx]
+        delta = bm.goal - cur
+        delta[2] = (delta[2] + np.pi) % (2 * np.pi) - np.pi
+        step_xy = bm.max_speed_m_s * dt_s
+        dist = float(np.hypot(delta[0], delta[1]))
+        nxt = cur.copy()
+        nxt[:2] += delta[:2] * min(1.0, step_xy / dist) if dist > 0 else 0
+        nxt[2] += np.clip(delta[2], -bm.max_yaw_rate_rad_s * dt_s, bm.max_yaw_rate_rad_s * dt_s)
+        self.targets[idx] = nxt
+        if dist <= 1e-9 and abs(delta[2]) <= 1e-9:
+            self.base_motion = None
+
+    def base_pose(self) -> tuple[float, float, float]:
+        q = self.qpos()
+        return tuple(float(q[self.index(n)]) for n in BASE_JOINTS)  # type: ignore[return-value]
+
+
+def _group(name: str) -> str:
+    if name in BASE_JOINTS:
+        return "base"
+    if name in FINGER_JOINTS:
+        return "finger"
+    if name in HEAD_JOINTS:
+        return "head"
+    return "arm"
+
+
+def load_fetch(
+    scene: sapien.Scene, base_xy_yaw: tuple[float, float, float], gripper_opening_m: float
+) -> Robot:
+    loader = scene.create_urdf_loader()
+    loader.fix_root_link = True
+    art = loader.load(fetch_urdf_path())
+    art.set_name("fetch")
+    joints = art.get_active_joints()
+    names = [j.name for j in joints]
+    for j in joints:
+        stiffness, damping, force = DRIVES[_group(j.name)]
+        j.set_drive_properties(stiffness, damping, force, "force")
+        if j.name in FINGER_JOINTS:
+            j.set_limits([[0.0, gripper_opening_m / 2]])
+    qpos = np.zeros(len(names))
+    for n, v in STOW_QPOS.items():
+        qpos[names.index(n)] = v
+    for n, v in zip(BASE_JOINTS, base_xy_yaw, strict=True):
+        qpos[names.index(n)] = v
+    art.set_qpos(qpos)
+    art.set_qvel(np.zeros(len(names)))
+    # Fetch's self-collisions between adjacent links are filtered by the URDF loader; the base
+    # links are heavy enough that the planar joints drive it like a holonomic platform.
+    return Robot(articulation=art, joint_names=names, targets=qpos.copy())

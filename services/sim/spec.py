@@ -1,0 +1,284 @@
+"""Typed schema of scene files (``scenes/*.yaml``) and the object catalog (``scenes/catalog.yaml``).
+
+Every Struct checks its own values in ``__post_init__``; :func:`load_scene` turns any problem
+into a :class:`~services.common.yamlio.ConfigError` that names file, line and field.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from pathlib import Path
+
+import msgspec
+
+from services.common.yamlio import ConfigError, load_typed
+
+SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
+CATALOG_PATH = SCENES_DIR / "catalog.yaml"
+
+Vec3 = tuple[float, float, float]
+
+
+def _positive(name: str, *values: float) -> None:
+    for v in values:
+        if not (v > 0 and math.isfinite(v)):
+            raise ValueError(f"{name} must be a positive number, got {v}")
+
+
+def _within(name: str, v: float, lo: float, hi: float) -> None:
+    if not (lo <= v <= hi):
+        raise ValueError(f"{name} must be within [{lo}, {hi}], got {v}")
+
+
+# --- object catalog ---------------------------------------------------------------------
+class Shape(enum.Enum):
+    BOX = "box"
+    CYLINDER = "cylinder"
+
+
+class Category(enum.Enum):
+    CAN = "can"
+    BOTTLE = "bottle"
+    BOX = "box"
+    OTHERS = "others"
+
+
+class Part(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    shape: Shape
+    size_m: Vec3 | None = None  # box: full extents
+    radius_m: float | None = None  # cylinder
+    height_m: float | None = None  # cylinder, along local z
+    xyz_m: Vec3 = (0.0, 0.0, 0.0)
+    rpy_deg: Vec3 = (0.0, 0.0, 0.0)
+    color: tuple[float, ...] = (0.7, 0.7, 0.7)
+
+    def __post_init__(self) -> None:
+        if self.shape is Shape.BOX:
+            if self.size_m is None:
+                raise ValueError("a box part needs size_m: [x, y, z]")
+            _positive("size_m", *self.size_m)
+        else:
+            if self.radius_m is None or self.height_m is None:
+                raise ValueError("a cylinder part needs radius_m and height_m")
+            _positive("radius_m/height_m", self.radius_m, self.height_m)
+        if len(self.color) not in (3, 4) or not all(0 <= c <= 1 for c in self.color):
+            raise ValueError(f"color must be 3 or 4 numbers in [0, 1], got {list(self.color)}")
+
+
+class MarkerSpec(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    face: str  # +x -x +y -y +z -z of the object's bounding box
+    dictionary: str = "DICT_6X6_250"
+    side_m: float = 0.008
+
+    def __post_init__(self) -> None:
+        if self.face not in ("+x", "-x", "+y", "-y", "+z", "-z"):
+            raise ValueError(f"face must be one of +x -x +y -y +z -z, got {self.face!r}")
+        _within("side_m", self.side_m, 0.002, 0.2)
+
+
+class ObjectModel(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    category: Category
+    mass_kg: float
+    friction: float = 1.0
+    deformable: bool = False  # store paper: film-wrapped products that suction cannot seal on
+    parts: list[Part]
+    markers: list[MarkerSpec] = []
+
+    def __post_init__(self) -> None:
+        _within("mass_kg", self.mass_kg, 0.001, 50.0)
+        _within("friction", self.friction, 0.0, 5.0)
+        if not self.parts:
+            raise ValueError("an object needs at least one part")
+
+
+class Catalog(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    objects: dict[str, ObjectModel]
+
+
+def load_catalog(path: Path = CATALOG_PATH) -> Catalog:
+    return load_typed(path, Catalog)
+
+
+# --- scenes -----------------------------------------------------------------------------
+class Pose2D(msgspec.Struct, kw_only=True, forbid_unknown_fields=True, frozen=True):
+    x_m: float = 0.0
+    y_m: float = 0.0
+    yaw_deg: float = 0.0
+
+
+class Pose3D(msgspec.Struct, kw_only=True, forbid_unknown_fields=True, frozen=True):
+    xyz_m: Vec3 = (0.0, 0.0, 0.0)
+    rpy_deg: Vec3 = (0.0, 0.0, 0.0)
+
+
+class CameraSpec(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    name: str
+    link: str | None = None  # robot link it is mounted on; None = fixed in the world
+    pose: Pose3D = Pose3D()  # relative to the link, or in the world when fixed
+    look_at_m: Vec3 | None = None  # fixed cameras: point the optical axis at this world point
+    width: int = 640
+    height: int = 480
+    fovy_deg: float = 45.0
+    near_m: float = 0.05
+    far_m: float = 10.0
+    rate_hz: float = 5.0  # 0 = only on request (capture queryable)
+
+    def __post_init__(self) -> None:
+        _within("width", self.width, 16, 4096)
+        _within("height", self.height, 16, 4096)
+        _within("fovy_deg", self.fovy_deg, 1.0, 170.0)
+        _within("rate_hz", self.rate_hz, 0.0, 60.0)
+        if not (0 < self.near_m < self.far_m):
+            raise ValueError("need 0 < near_m < far_m")
+
+
+class LidarSpec(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    name: str
+    link: str | None = None  # robot link it is mounted on; None = fixed in the world
+    pose: Pose3D = Pose3D()  # scan plane = the sensor's x-y plane
+    fov_deg: float = 270.0
+    resolution_deg: float = 0.5
+    range_min_m: float = 0.05
+    range_max_m: float = 10.0
+    rate_hz: float = 10.0
+    noise_std_m: float = 0.01
+
+    def __post_init__(self) -> None:
+        _within("fov_deg", self.fov_deg, 1.0, 360.0)
+        _within("resolution_deg", self.resolution_deg, 0.05, 10.0)
+        _within("rate_hz", self.rate_hz, 0.1, 50.0)
+        _within("noise_std_m", self.noise_std_m, 0.0, 0.5)
+        if not (0 <= self.range_min_m < self.range_max_m <= 100):
+            raise ValueError("need 0 <= range_min_m < range_max_m <= 100")
+
+
+class RobotSpec(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    model: str = "fetch"
+    base: Pose2D = Pose2D()
+    gripper_opening_m: float = 0.14  # widened at load time to hold the coffee can (Ø102 mm)
+    cameras: list[CameraSpec] = []
+    lidars: list[LidarSpec] = []
+
+    def __post_init__(self) -> None:
+        if self.model != "fetch":
+            raise ValueError(f"robot model {self.model!r} is not supported (supported: fetch)")
+        _within("gripper_opening_m", self.gripper_opening_m, 0.02, 0.3)
+
+
+class FurnitureKind(enum.Enum):
+    TABLE = "table"
+    SHELF = "shelf"
+    CONTAINER = "container"
+    TRAY = "tray"
+
+
+class Furniture(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    kind: FurnitureKind
+    name: str
+    pose: Pose2D = Pose2D()
+    size_m: Vec3 | None = None  # outer extents (table, shelf, container)
+    tiers_m: list[float] = []  # shelf: heights of the boards' top surfaces
+    board_thickness_m: float = 0.02
+    wall_m: float = 0.01  # container / tray wall thickness
+    tray: str | None = None  # tray: a name from layouts/trays.yaml
+    support: str | None = None  # tray: the table it rests on
+    color: tuple[float, ...] = (0.6, 0.45, 0.3)
+
+    def __post_init__(self) -> None:
+        if self.kind is FurnitureKind.TRAY:
+            if self.tray is None:
+                raise ValueError("a tray needs `tray:` naming a size in layouts/trays.yaml")
+        elif self.size_m is None:
+            raise ValueError(f"a {self.kind.value} needs size_m: [width, depth, height]")
+        else:
+            _positive("size_m", *self.size_m)
+        if self.kind is FurnitureKind.SHELF:
+            if len(self.tiers_m) < 2:
+                raise ValueError("a shelf needs at least two tiers (tiers_m)")
+            if sorted(self.tiers_m) != list(self.tiers_m):
+                raise ValueError("tiers_m must be increasing")
+
+
+class Posture(enum.Enum):
+    DEFAULT = "default"
+    DEFAULT_ROTATED = "default_rotated"  # default posture, another yaw (Fig. 9's 2nd default)
+    LYING = "lying"  # on its side (rotated 90 deg about local x)
+    LYING_OTHER = "lying_other"  # on another side (rotated 90 deg about local y)
+    UPSIDE_DOWN = "upside_down"
+
+    @property
+    def is_default(self) -> bool:
+        return self in (Posture.DEFAULT, Posture.DEFAULT_ROTATED)
+
+
+class ObjectPlacement(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    type: str
+    name: str | None = None
+    pose: Pose2D | None = None  # None: a seeded random spot in the search area
+    support: str | None = None  # a furniture name (table, tray, shelf tier "shelf:1", container)
+    posture: Posture | None = None  # None: seeded, from the scene's posture mix
+
+
+class SearchArea(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    center_m: tuple[float, float]
+    size_m: tuple[float, float]
+    min_separation_m: float = 0.12
+
+    def __post_init__(self) -> None:
+        _positive("size_m", *self.size_m)
+
+
+class Scene(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    name: str
+    description: str = ""
+    seed: int = 0
+    physics_hz: float = 500.0
+    floor_color: tuple[float, ...] = (0.82, 0.80, 0.76)
+    robot: RobotSpec = msgspec.field(default_factory=RobotSpec)
+    cameras: list[CameraSpec] = []  # fixed cameras
+    lidars: list[LidarSpec] = []  # fixed LiDARs
+    furniture: list[Furniture] = []
+    search_area: SearchArea | None = None
+    non_default_count: int = 0  # how many randomly-postured objects are non-default
+    objects: list[ObjectPlacement] = []
+
+    def __post_init__(self) -> None:
+        _within("physics_hz", self.physics_hz, 240.0, 5000.0)
+        names = [f.name for f in self.furniture]
+        if len(set(names)) != len(names):
+            raise ValueError(f"furniture names must be unique: {names}")
+        sensors = [c.name for c in [*self.cameras, *self.robot.cameras]]
+        if len(set(sensors)) != len(sensors):
+            raise ValueError(f"camera names must be unique: {sensors}")
+        if any(o.pose is None and o.support is None for o in self.objects) and not self.search_area:
+            raise ValueError("objects without a pose need a search_area")
+        if not (0 <= self.non_default_count <= len(self.objects)):
+            raise ValueError("non_default_count must be between 0 and the number of objects")
+
+
+def scene_path(name_or_path: str) -> Path:
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") and p.exists():
+        return p
+    candidate = SCENES_DIR / f"{name_or_path}.yaml"
+    if candidate.exists():
+        return candidate
+    raise ConfigError(candidate, None, None, f"no scene named {name_or_path!r} (see `stowbot scene list`)")
+
+
+def list_scenes() -> list[Path]:
+    return sorted(p for p in SCENES_DIR.glob("*.yaml") if p.name != "catalog.yaml")
+
+
+def load_scene(name_or_path: str) -> Scene:
+    path = scene_path(name_or_path)
+    scene = load_typed(path, Scene)
+    catalog = load_catalog()
+    for i, obj in enumerate(scene.objects):
+        if obj.type not in catalog.objects:
+            raise ConfigError(
+                path, None, f"objects[{i}].type",
+                f"unknown object type {obj.type!r}; known: {', '.join(sorted(catalog.objects))}",
+            )
+    return scene

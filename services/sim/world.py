@@ -1,0 +1,283 @@
+"""Build a SAPIEN scene from a scene spec: floor, lights, furniture, tray, objects, robot.
+
+Deterministic: the same spec and seed give the same actors at the same poses. Sensors
+(cameras, LiDARs) are attached by their own drivers in services/camera and services/lidar.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import sapien
+
+from services.common.trays import TraySize, load_trays
+from services.sim.geometry import matrix_to_quat_wxyz, rot_z, rpy_to_matrix
+from services.sim.layout import PlacedObject, sample_layout
+from services.sim.robot import Robot, load_fetch
+from services.sim.spec import (
+    Catalog,
+    Furniture,
+    FurnitureKind,
+    MarkerSpec,
+    ObjectModel,
+    Scene,
+    Shape,
+    load_catalog,
+)
+
+# SAPIEN cylinders lie along x; our object frames put cylinder axes along z.
+_CYL_TO_Z = sapien.Pose(q=matrix_to_quat_wxyz(np.array([[0, 0, -1], [0, 1, 0], [1, 0, 0.0]])))
+TRAY_FLOOR_M = 0.008
+
+
+@dataclass(kw_only=True)
+class FurnitureInfo:
+    spec: Furniture
+    center_m: np.ndarray  # x, y
+    yaw_rad: float
+    top_z_m: float  # height of the surface objects rest on (tables, tray floor, container floor)
+    size_m: np.ndarray  # outer extents
+    entity: sapien.Entity
+
+
+@dataclass(kw_only=True)
+class MarkerInfo:
+    object_name: str
+    marker_id: int
+    dictionary: str
+    side_m: float
+    face: str
+
+
+@dataclass(kw_only=True)
+class World:
+    spec: Scene
+    seed: int
+    scene: sapien.Scene
+    catalog: Catalog
+    robot: Robot | None
+    furniture: dict[str, FurnitureInfo]
+    objects: dict[str, tuple[PlacedObject, sapien.Entity]]
+    markers: list[MarkerInfo] = field(default_factory=list)
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.spec.physics_hz
+
+
+def _material(color) -> sapien.render.RenderMaterial:
+    rgba = list(color) + [1.0] * (4 - len(color))
+    return sapien.render.RenderMaterial(base_color=rgba, roughness=0.8)
+
+
+def _pose(rotation: np.ndarray, position) -> sapien.Pose:
+    return sapien.Pose(p=np.asarray(position, float), q=matrix_to_quat_wxyz(rotation))
+
+
+def _add_box(builder, phys_mat, center, half, color, rotation=np.eye(3)) -> None:
+    pose = _pose(rotation, center)
+    builder.add_box_collision(pose=pose, half_size=half, material=phys_mat)
+    builder.add_box_visual(pose=pose, half_size=half, material=_material(color))
+
+
+def _build_static_boxes(scene, name, boxes, color, center_xy, yaw, phys_mat) -> sapien.Entity:
+    """A static body made of boxes given in its local frame as (center, half_size)."""
+    b = scene.create_actor_builder()
+    for c, h in boxes:
+        _add_box(b, phys_mat, c, h, color)
+    entity = b.build_static(name=name)
+    entity.set_pose(_pose(rot_z(yaw), [center_xy[0], center_xy[1], 0.0]))
+    return entity
+
+
+def _table_boxes(w, d, h, top=0.03, leg=0.04):
+    boxes = [((0, 0, h - top / 2), (w / 2, d / 2, top / 2))]
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            boxes.append(
+                ((sx * (w / 2 - leg), sy * (d / 2 - leg), (h - top) / 2), (leg / 2, leg / 2, (h - top) / 2))
+            )
+    return boxes
+
+
+def _shelf_boxes(w, d, h, tiers, t):
+    side = 0.02
+    boxes = [
+        ((-(w / 2 - side / 2), 0, h / 2), (side / 2, d / 2, h / 2)),
+        (((w / 2 - side / 2), 0, h / 2), (side / 2, d / 2, h / 2)),
+        ((0, d / 2 - side / 2, h / 2), (w / 2, side / 2, h / 2)),  # back panel at +y
+    ]
+    for z in tiers:
+        boxes.append(((0, -side / 2, z - t / 2), (w / 2 - side, d / 2 - side / 2, t / 2)))
+    return boxes
+
+
+def _bin_boxes(w, d, h, wall, floor):
+    return [
+        ((0, 0, floor / 2), (w / 2, d / 2, floor / 2)),
+        ((-(w / 2 - wall / 2), 0, h / 2), (wall / 2, d / 2, h / 2)),
+        (((w / 2 - wall / 2), 0, h / 2), (wall / 2, d / 2, h / 2)),
+        ((0, -(d / 2 - wall / 2), h / 2), (w / 2 - wall, wall / 2, h / 2)),
+        ((0, (d / 2 - wall / 2), h / 2), (w / 2 - wall, wall / 2, h / 2)),
+    ]
+
+
+def _build_furniture(scene, specs, trays: dict[str, TraySize], phys_mat) -> dict[str, FurnitureInfo]:
+    out: dict[str, FurnitureInfo] = {}
+    for f in specs:  # trays last: they rest on tables
+        if f.kind is FurnitureKind.TRAY:
+            continue
+        w, d, h = f.size_m
+        yaw = np.deg2rad(f.pose.yaw_deg)
+        center = np.array([f.pose.x_m, f.pose.y_m])
+        if f.kind is FurnitureKind.TABLE:
+            boxes, top = _table_boxes(w, d, h), h
+        elif f.kind is FurnitureKind.SHELF:
+            boxes, top = _shelf_boxes(w, d, h, f.tiers_m, f.board_thickness_m), f.tiers_m[0]
+        else:
+            boxes, top = _bin_boxes(w, d, h, f.wall_m, f.wall_m), f.wall_m
+        entity = _build_static_boxes(scene, f.name, boxes, f.color, center, yaw, phys_mat)
+        out[f.name] = FurnitureInfo(
+            spec=f, center_m=center, yaw_rad=yaw, top_z_m=top, size_m=np.array(f.size_m), entity=entity
+        )
+    for f in specs:
+        if f.kind is not FurnitureKind.TRAY:
+            continue
+        if f.tray not in trays:
+            raise ValueError(f"tray {f.name!r}: no tray size named {f.tray!r} in layouts/trays.yaml")
+        size = trays[f.tray]
+        base_z = 0.0
+        center = np.array([f.pose.x_m, f.pose.y_m])
+        yaw = np.deg2rad(f.pose.yaw_deg)
+        if f.support is not None:
+            if f.support not in out:
+                raise ValueError(f"tray {f.name!r} is on unknown furniture {f.support!r}")
+            support = out[f.support]
+            base_z = support.top_z_m
+            center = support.center_m + rot_z(support.yaw_rad)[:2, :2] @ center
+            yaw += support.yaw_rad
+        w, d = size.width_mm / 1000 + 2 * f.wall_m, size.depth_mm / 1000 + 2 * f.wall_m
+        rim = size.rim_height_mm / 1000 + TRAY_FLOOR_M
+        boxes = [((x, y, base_z + z), half) for (x, y, z), half in _bin_boxes(w, d, rim, f.wall_m, TRAY_FLOOR_M)]
+        entity = _build_static_boxes(scene, f.name, boxes, size.color, center, yaw, phys_mat)
+        out[f.name] = FurnitureInfo(
+            spec=f, center_m=center, yaw_rad=yaw, top_z_m=base_z + TRAY_FLOOR_M,
+            size_m=np.array([w, d, rim]), entity=entity,
+        )
+    return out
+
+
+def _support_surfaces(furniture: dict[str, FurnitureInfo]):
+    heights, centers = {}, {}
+    for name, f in furniture.items():
+        heights[name], centers[name] = f.top_z_m, (float(f.center_m[0]), float(f.center_m[1]))
+        for i, z in enumerate(f.spec.tiers_m):
+            heights[f"{name}:{i}"], centers[f"{name}:{i}"] = z, centers[name]
+    return heights, centers
+
+
+def _marker_texture(dictionary: str, marker_id: int, px: int = 96) -> sapien.render.RenderTexture2D:
+    d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary))
+    inner = cv2.aruco.generateImageMarker(d, marker_id, px)
+    border = px // 6  # white quiet zone around the black border
+    img = cv2.copyMakeBorder(inner, border, border, border, border, cv2.BORDER_CONSTANT, value=255)
+    rgba = np.dstack([img, img, img, np.full_like(img, 255)])
+    return sapien.render.RenderTexture2D(rgba, "R8G8B8A8Unorm", filter_mode="nearest")
+
+
+_FACE_AXES = {"+x": (0, 1), "-x": (0, -1), "+y": (1, 1), "-y": (1, -1), "+z": (2, 1), "-z": (2, -1)}
+
+
+def _marker_quad(model: ObjectModel, marker: MarkerSpec, tex) -> sapien.render.RenderShapeTriangleMesh:
+    """A textured square on one face of the object's bounding box (0.5 mm proud of it)."""
+    from services.sim.layout import model_points
+
+    pts = model_points(model)
+    lo, hi = pts.min(0), pts.max(0)
+    axis, sign = _FACE_AXES[marker.face]
+    # Quad side includes the white quiet zone drawn around the marker (1/6 of the side each way).
+    s = marker.side_m * (1 + 2 / 6) / 2
+    u, v = [a for a in range(3) if a != axis]
+    center = (lo + hi) / 2
+    center[axis] = (hi if sign > 0 else lo)[axis] + sign * 0.0005
+    corners = []
+    for du, dv in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+        c = center.copy()
+        c[u] += du * s
+        c[v] += dv * s
+        corners.append(c)
+    verts = np.array(corners, np.float32)
+    normal = np.zeros(3, np.float32)
+    normal[axis] = sign
+    tris = np.array([[0, 1, 2], [0, 2, 3]] if sign > 0 else [[0, 2, 1], [0, 3, 2]], np.uint32)
+    uvs = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)
+    mat = sapien.render.RenderMaterial(base_color=[1, 1, 1, 1], roughness=0.9)
+    mat.base_color_texture = tex
+    return sapien.render.RenderShapeTriangleMesh(verts, tris, np.tile(normal, (4, 1)), uvs, mat)
+
+
+def _build_object(scene, placed: PlacedObject, model: ObjectModel, phys_mat) -> sapien.Entity:
+    b = scene.create_actor_builder()
+    for part in model.parts:
+        pose = sapien.Pose(p=part.xyz_m, q=matrix_to_quat_wxyz(rpy_to_matrix(np.deg2rad(part.rpy_deg))))
+        mat = _material(part.color)
+        if part.shape is Shape.BOX:
+            half = np.asarray(part.size_m) / 2
+            b.add_box_collision(pose=pose, half_size=half, material=phys_mat)
+            b.add_box_visual(pose=pose, half_size=half, material=mat)
+        else:
+            p = pose * _CYL_TO_Z
+            b.add_cylinder_collision(pose=p, radius=part.radius_m, half_length=part.height_m / 2, material=phys_mat)
+            b.add_cylinder_visual(pose=p, radius=part.radius_m, half_length=part.height_m / 2, material=mat)
+    entity = b.build(name=placed.name)
+    body = entity.find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
+    body.set_mass(model.mass_kg)
+    entity.set_pose(_pose(placed.rotation, placed.position_m))
+    return entity
+
+
+def build_world(spec: Scene, seed: int | None = None, with_robot: bool = True) -> World:
+    seed = spec.seed if seed is None else seed
+    catalog = load_catalog()
+    scene = sapien.Scene()
+    scene.set_timestep(1.0 / spec.physics_hz)
+    scene.set_ambient_light([0.45, 0.45, 0.45])
+    scene.add_directional_light([0.3, 0.5, -1.0], [0.9, 0.9, 0.85], shadow=True, shadow_scale=4.0)
+    scene.add_point_light([0.0, 0.0, 2.6], [1.2, 1.2, 1.2])
+    floor_mat = scene.create_physical_material(1.0, 1.0, 0.0)
+    scene.add_ground(0.0, render_material=_material(spec.floor_color), material=floor_mat)
+    static_mat = scene.create_physical_material(0.8, 0.8, 0.0)
+    furniture = _build_furniture(scene, spec.furniture, load_trays(), static_mat)
+    heights, centers = _support_surfaces(furniture)
+    placed = sample_layout(spec, catalog.objects, seed, heights, centers)
+    objects: dict[str, tuple[PlacedObject, sapien.Entity]] = {}
+    markers: list[MarkerInfo] = []
+    for p in placed:
+        model = catalog.objects[p.type]
+        mat = scene.create_physical_material(model.friction, model.friction, 0.0)
+        entity = _build_object(scene, p, model, mat)
+        for m in model.markers:
+            marker_id = len(markers)
+            quad = _marker_quad(model, m, _marker_texture(m.dictionary, marker_id))
+            entity.find_component_by_type(sapien.render.RenderBodyComponent).attach(quad)
+            markers.append(MarkerInfo(object_name=p.name, marker_id=marker_id, dictionary=m.dictionary, side_m=m.side_m, face=m.face))
+        objects[p.name] = (p, entity)
+    robot = None
+    if with_robot:
+        b = spec.robot.base
+        robot = load_fetch(scene, (b.x_m, b.y_m, np.deg2rad(b.yaw_deg)), spec.robot.gripper_opening_m)
+    return World(
+        spec=spec, seed=seed, scene=scene, catalog=catalog, robot=robot,
+        furniture=furniture, objects=objects, markers=markers,
+    )
+
+
+def settle(world: World, seconds: float = 0.5) -> None:
+    """Step physics so dropped objects come to rest (robot holding its pose)."""
+    n = int(round(seconds * world.spec.physics_hz))
+    for i in range(n):
+        if world.robot is not None:
+            world.robot.update(i * world.dt_s, world.dt_s)
+        world.scene.step()

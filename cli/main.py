@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from cli import bench, bus, scene, status, up
+from cli import bench, bus, scene, sim, status, up
 
 app = typer.Typer(
     name="stowbot",
@@ -32,6 +32,7 @@ def main(
 
 
 app.add_typer(scene.app, name="scene", help="List, inspect and render scenes.")
+app.add_typer(sim.app, name="sim", help="Pause, step, resume or reset the running sim host.")
 app.add_typer(bus.app, name="bus", help="Look at the bus.")
 app.add_typer(bench.app, name="bench", help="Benchmarks that print figures.")
 app.command("status")(status.status)

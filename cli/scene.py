@@ -36,29 +36,52 @@ def show(scene: str = typer.Argument(..., help="Scene name or path to a scene YA
     """Show a scene's robot, sensors, furniture and objects (validated)."""
     with config_errors():
         s = load_scene(scene)
-    console.print(f"[bold]{s.name}[/] — {s.description}  (seed {s.seed}, physics {s.physics_hz:g} Hz)")
+    console.print(
+        f"[bold]{s.name}[/] — {s.description}  (seed {s.seed}, physics {s.physics_hz:g} Hz)"
+    )
     b = s.robot.base
-    console.print(f"robot: {s.robot.model} at ({b.x_m:.2f}, {b.y_m:.2f}) m, yaw {b.yaw_deg:g}°, "
-                  f"gripper opening {s.robot.gripper_opening_m * 1000:.0f} mm")
+    console.print(
+        f"robot: {s.robot.model} at ({b.x_m:.2f}, {b.y_m:.2f}) m, yaw {b.yaw_deg:g}°, "
+        f"gripper opening {s.robot.gripper_opening_m * 1000:.0f} mm"
+    )
     sensors = Table("sensor", "kind", "mount", "resolution / rays", "rate")
     for c in [*s.robot.cameras, *s.cameras]:
-        sensors.add_row(c.name, "RGB-D camera", c.link or "world", f"{c.width}x{c.height}, fovy {c.fovy_deg:g}°",
-                        f"{c.rate_hz:g} Hz" if c.rate_hz else "on request")
+        sensors.add_row(
+            c.name,
+            "RGB-D camera",
+            c.link or "world",
+            f"{c.width}x{c.height}, fovy {c.fovy_deg:g}°",
+            f"{c.rate_hz:g} Hz" if c.rate_hz else "on request",
+        )
     for lid in [*s.robot.lidars, *s.lidars]:
-        sensors.add_row(lid.name, "2D LiDAR", lid.link or "world",
-                        f"{lid.fov_deg:g}° @ {lid.resolution_deg:g}°, {lid.range_max_m:g} m", f"{lid.rate_hz:g} Hz")
+        sensors.add_row(
+            lid.name,
+            "2D LiDAR",
+            lid.link or "world",
+            f"{lid.fov_deg:g}° @ {lid.resolution_deg:g}°, {lid.range_max_m:g} m",
+            f"{lid.rate_hz:g} Hz",
+        )
     console.print(sensors)
     furn = Table("furniture", "kind", "pose (x, y, yaw)", "size / tray")
     for f in s.furniture:
         size = f.tray if f.tray else " x ".join(f"{v:g}" for v in f.size_m or ())
-        furn.add_row(f.name, f.kind.value, f"{f.pose.x_m:g}, {f.pose.y_m:g}, {f.pose.yaw_deg:g}°"
-                     + (f" on {f.support}" if f.support else ""), size)
+        furn.add_row(
+            f.name,
+            f.kind.value,
+            f"{f.pose.x_m:g}, {f.pose.y_m:g}, {f.pose.yaw_deg:g}°"
+            + (f" on {f.support}" if f.support else ""),
+            size,
+        )
     console.print(furn)
     objs = Table("object", "type", "placement", "posture")
     for i, o in enumerate(s.objects):
         where = f"{o.pose.x_m:g}, {o.pose.y_m:g}" if o.pose else "random in search area"
-        objs.add_row(o.name or f"{o.type}_{i}", o.type, where + (f" on {o.support}" if o.support else ""),
-                     o.posture.value if o.posture else "seeded")
+        objs.add_row(
+            o.name or f"{o.type}_{i}",
+            o.type,
+            where + (f" on {o.support}" if o.support else ""),
+            o.posture.value if o.posture else "seeded",
+        )
     console.print(objs)
     if s.non_default_count:
         console.print(f"{s.non_default_count} of the seeded postures are non-default")
@@ -68,9 +91,13 @@ def show(scene: str = typer.Argument(..., help="Scene name or path to a scene YA
 def render(
     scene: str = typer.Argument(..., help="Scene name or path to a scene YAML."),
     camera: str = typer.Option("head", help="Camera name (see `stowbot scene show`)."),
-    out: Path = typer.Option(Path("frame.png"), help="RGB PNG; the depth colour map goes beside it."),
+    out: Path = typer.Option(
+        Path("frame.png"), help="RGB PNG; the depth colour map goes beside it."
+    ),
     seed: int | None = typer.Option(None, help="Layout seed (default: the scene's)."),
-    width: int | None = typer.Option(None, help="Override the camera's width (height keeps aspect)."),
+    width: int | None = typer.Option(
+        None, help="Override the camera's width (height keeps aspect)."
+    ),
 ) -> None:
     """Render one camera of a scene to PNG (RGB, plus a depth colour map)."""
     import cv2
@@ -84,12 +111,18 @@ def render(
         s = load_scene(scene)
     cams = {c.name: c for c in [*s.robot.cameras, *s.cameras]}
     if camera not in cams:
-        console.print(f"[red]error:[/] scene {s.name!r} has no camera {camera!r}; cameras: {', '.join(cams)}")
+        console.print(
+            f"[red]error:[/] scene {s.name!r} has no camera {camera!r}; cameras: {', '.join(cams)}"
+        )
         raise typer.Exit(2)
     spec = cams[camera]
     if width is not None:
-        spec = msgspec.structs.replace(spec, width=width, height=max(16, round(width * spec.height / spec.width)))
-    with console.status(f"building {s.name} (seed {s.seed if seed is None else seed}) and rendering {camera}"):
+        spec = msgspec.structs.replace(
+            spec, width=width, height=max(16, round(width * spec.height / spec.width))
+        )
+    with console.status(
+        f"building {s.name} (seed {s.seed if seed is None else seed}) and rendering {camera}"
+    ):
         world = build_world(s, seed)
         settle(world, 0.5)
         frame = CameraDriver(world, spec).capture()
@@ -101,9 +134,15 @@ def render(
     norm = np.zeros(d.shape, np.uint8)
     if valid.any():
         lo, hi = np.percentile(d[valid], [1, 99])
-        norm[valid] = np.clip(255 * (1 - (d[valid] - lo) / max(hi - lo, 1e-6)), 0, 255).astype(np.uint8)
+        norm[valid] = np.clip(255 * (1 - (d[valid] - lo) / max(hi - lo, 1e-6)), 0, 255).astype(
+            np.uint8
+        )
     colored = cv2.applyColorMap(norm, cv2.COLORMAP_TURBO)
     colored[~valid] = 0
     cv2.imwrite(str(depth_png), colored)
-    console.print(f"wrote {out} and {depth_png} ({spec.width}x{spec.height}; depth "
-                  f"{d[valid].min():.2f}–{d[valid].max():.2f} m)" if valid.any() else f"wrote {out}")
+    console.print(
+        f"wrote {out} and {depth_png} ({spec.width}x{spec.height}; depth "
+        f"{d[valid].min():.2f}–{d[valid].max():.2f} m)"
+        if valid.any()
+        else f"wrote {out}"
+    )

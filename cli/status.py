@@ -1,2 +1,94 @@
-def status() -> None:
-    """placeholder"""
+"""``stowbot status``: which services are alive on the bus, and their health."""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from typing import Annotated
+
+import typer
+import zenoh
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from cli.bus import cli_session
+from services.bus import keys, rpc
+from services.bus.codec import DecodeError
+from services.bus.config import ConnectOption, from_cli
+from services.bus.messages import Health, HealthRequest
+
+
+def status(
+    connect: ConnectOption = None,
+    timeout_s: Annotated[
+        float, typer.Option("--timeout-s", min=0.05, help="How long to wait for answers.")
+    ] = 1.0,
+) -> None:
+    """List the services alive on the bus with their health."""
+    console = Console()
+    where = ", ".join(from_cli(connect).connect)
+    with cli_session(connect, console) as session:
+        services = alive_services(session, timeout_s)
+        if not services:
+            console.print(f"no services seen on {where}", style="bold yellow", highlight=False)
+            raise typer.Exit(1)
+        table = health_table(session, services, where, timeout_s)
+    console.print(table)
+
+
+def alive_services(session: zenoh.Session, timeout_s: float) -> list[tuple[str, str]]:
+    """(robot, service) of every liveliness token under :data:`keys.ALL_ALIVE`, sorted."""
+    found = set()
+    for reply in session.liveliness().get(keys.ALL_ALIVE, timeout=timeout_s):
+        if reply.ok is not None:
+            try:
+                found.add(keys.service_from_alive_key(str(reply.ok.key_expr)))
+            except ValueError:
+                continue  # a token under the pattern that is not ours
+    return sorted(found)
+
+
+def health_table(
+    session: zenoh.Session, services: list[tuple[str, str]], where: str, timeout_s: float
+) -> Table:
+    """Ask each (robot, service) for its health, in parallel; one row each."""
+    answers: list[Health | str] = []
+    if services:
+        with ThreadPoolExecutor(max_workers=min(16, len(services))) as pool:
+            answers = list(pool.map(lambda rs: _health(session, *rs, timeout_s), services))
+    table = Table(title=f"services on {where}", title_justify="left")
+    for column in ("robot", "service", "pid", "uptime", "msgs in", "msgs out", "decode errors"):
+        table.add_column(column, justify="left" if column in ("robot", "service") else "right")
+    table.add_column("info", overflow="fold")
+    for (robot, service), health in zip(services, answers, strict=True):
+        if isinstance(health, str):
+            table.add_row(robot, service, "-", "-", "-", "-", "-", f"[red]{escape(health)}[/]")
+            continue
+        table.add_row(
+            robot,
+            service,
+            str(health.pid),
+            _duration(health.uptime_s),
+            str(health.msgs_in),
+            str(health.msgs_out),
+            f"[red]{health.decode_errors}[/]" if health.decode_errors else "0",
+            escape(" ".join(f"{k}={_fmt(v)}" for k, v in health.info.items())),
+        )
+    return table
+
+
+def _health(session: zenoh.Session, robot: str, service: str, timeout_s: float) -> Health | str:
+    try:
+        return rpc.call(session, keys.health(service, robot), HealthRequest(), Health, timeout_s)
+    except (rpc.RpcError, DecodeError) as exc:
+        return str(exc)
+
+
+def _duration(seconds: float) -> str:
+    minutes, s = divmod(int(seconds), 60)
+    hours, m = divmod(minutes, 60)
+    return f"{hours}h{m:02d}m{s:02d}s" if hours else f"{m}m{s:02d}s" if m else f"{seconds:.1f}s"
+
+
+def _fmt(value: str | int | float | bool) -> str:
+    return f"{value:.3g}" if isinstance(value, float) else str(value)

@@ -81,6 +81,7 @@ objects:
       - {shape: box, size_m: [0.095, 0.035, 0.085], color: [0.92, 0.92, 0.90]}
     markers:
       - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
+      - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
   sandwich:
     category: others
     mass_kg: 0.160
@@ -90,6 +91,7 @@ objects:
       - {shape: box, size_m: [0.120, 0.060, 0.110], color: [0.85, 0.80, 0.65]}
     markers:
       - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
+      - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
   juice:
     category: bottle
     mass_kg: 0.220
@@ -99,6 +101,7 @@ objects:
       - {shape: box, size_m: [0.060, 0.040, 0.120], color: [0.95, 0.65, 0.15]}
     markers:
       - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
+      - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
   stick_salad:
     category: others
     mass_kg: 0.150
@@ -107,6 +110,7 @@ objects:
       - {shape: cylinder, radius_m: 0.035, height_m: 0.110, color: [0.55, 0.80, 0.45]}
     markers:
       - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
+      - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
   coleslaw:
     category: others
     mass_kg: 0.180
@@ -115,6 +119,7 @@ objects:
       - {shape: box, size_m: [0.100, 0.100, 0.060], color: [0.80, 0.90, 0.70]}
     markers:
       - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
+      - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
   lunch_box:
     category: box
     mass_kg: 0.450
@@ -123,3 +128,4 @@ objects:
       - {shape: box, size_m: [0.200, 0.150, 0.050], color: [0.30, 0.25, 0.20]}
     markers:
       - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
+      - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}

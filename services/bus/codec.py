@@ -8,6 +8,8 @@ anything malformed raises :class:`DecodeError`, which services count and drop.
 
 from __future__ import annotations
 
+import enum
+import math
 from typing import Any, TypeVar
 
 import msgspec
@@ -24,7 +26,7 @@ _ALLOWED_DTYPES = frozenset(
 
 
 class NDArray(msgspec.Struct, frozen=True):
-    """A numpy array as dtype name, shape and C-order bytes."""
+    """A numpy array as dtype name, shape and C-order little-endian bytes."""
 
     dtype: str
     shape: tuple[int, ...]
@@ -35,7 +37,8 @@ class NDArray(msgspec.Struct, frozen=True):
             raise ValueError(f"dtype {self.dtype!r} not allowed")
         if any(s < 0 for s in self.shape):
             raise ValueError(f"negative dimension in shape {self.shape}")
-        expected = int(np.prod(self.shape, dtype=np.int64)) * np.dtype(self.dtype).itemsize
+        # math.prod: exact Python ints (np.prod wraps around on a hostile shape)
+        expected = math.prod(self.shape) * np.dtype(self.dtype).itemsize
         if expected != len(self.data):
             raise ValueError(
                 f"{len(self.data)} bytes do not hold a {self.dtype} array of shape {self.shape}"
@@ -43,12 +46,13 @@ class NDArray(msgspec.Struct, frozen=True):
 
     @classmethod
     def of(cls, array: np.ndarray) -> NDArray:
-        a = np.ascontiguousarray(array)
+        a = np.ascontiguousarray(array, dtype=array.dtype.newbyteorder("<"))
         return cls(dtype=a.dtype.name, shape=tuple(int(s) for s in a.shape), data=a.tobytes())
 
     def numpy(self) -> np.ndarray:
         """A read-only view on the bytes (no copy)."""
-        return np.frombuffer(self.data, dtype=self.dtype).reshape(self.shape)
+        dtype = np.dtype(self.dtype).newbyteorder("<")
+        return np.frombuffer(self.data, dtype=dtype).reshape(self.shape)
 
 
 class Message(msgspec.Struct, tag=True, kw_only=True):
@@ -62,6 +66,9 @@ _registry: dict[str, type[Message]] = {}
 
 def register(cls: type[Message]) -> type[Message]:
     """Class decorator: make a message type known to :func:`decode_any`."""
+    known = _registry.get(cls.__name__)
+    if known is not None and known is not cls:
+        raise TypeError(f"two message types are tagged {cls.__name__!r}: {known} and {cls}")
     _registry[cls.__name__] = cls
     _decoders.pop(Any, None)  # the union changes; rebuild lazily
     return cls
@@ -136,4 +143,6 @@ def _summ(value: Any, max_items: int) -> Any:
         return items
     if isinstance(value, float):
         return round(value, 4)
+    if isinstance(value, enum.Enum):
+        return value.value
     return value

@@ -18,13 +18,14 @@ _SEGMENT = re.compile(r"^[a-z0-9_\-]+$")
 def _seg(value: str, what: str) -> str:
     if not _SEGMENT.match(value):
         raise ValueError(f"{what} {value!r} must be lowercase letters, digits, '_' or '-'")
+    if what == "robot" and value == "sim":
+        raise ValueError("robot name 'sim' is reserved for the sim host's keys (stowbot/sim/...)")
     return value
 
 
 # --- sim host ---------------------------------------------------------------------------
 SIM_CLOCK = f"{ROOT}/sim/clock"
 SIM_CONTROL = f"{ROOT}/sim/control"  # queryable: SimCommand -> SimStatus
-SIM_INFO = f"{ROOT}/sim/info"  # queryable: -> SceneInfo
 
 
 def joint_state(robot: str = DEFAULT_ROBOT) -> str:

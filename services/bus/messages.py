@@ -117,6 +117,8 @@ class RGBDFrame(Message):
             raise ValueError(f"depth_m must be float32 {list(self.rgb.shape[:2])}")
         if self.intrinsics.shape != (3, 3) or self.camera_to_world.shape != (4, 4):
             raise ValueError("intrinsics must be [3, 3] and camera_to_world [4, 4]")
+        if self.intrinsics.dtype != "float64" or self.camera_to_world.dtype != "float64":
+            raise ValueError("intrinsics and camera_to_world must be float64")
 
 
 @register
@@ -138,8 +140,8 @@ class LidarScan(Message):
     def __post_init__(self) -> None:
         if len(self.ranges_m.shape) != 1 or self.ranges_m.dtype != "float32":
             raise ValueError("ranges_m must be float32 [N]")
-        if self.lidar_to_world.shape != (4, 4):
-            raise ValueError("lidar_to_world must be [4, 4]")
+        if self.lidar_to_world.shape != (4, 4) or self.lidar_to_world.dtype != "float64":
+            raise ValueError("lidar_to_world must be float64 [4, 4]")
 
 
 # --- service plumbing -------------------------------------------------------------------

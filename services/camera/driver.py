@@ -35,18 +35,31 @@ class CameraDriver:
         )
         if spec.link is not None:
             if world.robot is None:
-                raise ValueError(f"camera {spec.name!r} is mounted on a robot link but there is no robot")
+                raise ValueError(
+                    f"camera {spec.name!r} is mounted on a robot link but there is no robot"
+                )
             links = world.robot.links
             if spec.link not in links:
                 raise ValueError(f"camera {spec.name!r}: robot has no link {spec.link!r}")
             self._cam = world.scene.add_mounted_camera(
-                spec.name, links[spec.link].entity, local, spec.width, spec.height, fovy, spec.near_m, spec.far_m
+                spec.name,
+                links[spec.link].entity,
+                local,
+                spec.width,
+                spec.height,
+                fovy,
+                spec.near_m,
+                spec.far_m,
             )
         else:
-            self._cam = world.scene.add_camera(spec.name, spec.width, spec.height, fovy, spec.near_m, spec.far_m)
+            self._cam = world.scene.add_camera(
+                spec.name, spec.width, spec.height, fovy, spec.near_m, spec.far_m
+            )
             if spec.look_at_m is not None:
                 eye = np.asarray(spec.pose.xyz_m, float)
-                local = sapien.Pose(p=eye, q=matrix_to_quat_wxyz(look_at(eye, np.asarray(spec.look_at_m))))
+                local = sapien.Pose(
+                    p=eye, q=matrix_to_quat_wxyz(look_at(eye, np.asarray(spec.look_at_m)))
+                )
             self._cam.entity.set_pose(local)
 
     def capture(self) -> RGBD:
@@ -66,5 +79,3 @@ class CameraDriver:
             intrinsics=np.asarray(self._cam.get_intrinsic_matrix(), np.float64),
             camera_to_world=np.linalg.inv(world_to_cam),
         )
-
-

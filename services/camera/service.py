@@ -19,7 +19,9 @@ from services.bus.service import Service
 from services.camera.driver import RGBD, CameraDriver
 
 
-def frame_message(name: str, rgbd: RGBD, stamp_s: float, seq: int, near_m: float, far_m: float) -> RGBDFrame:
+def frame_message(
+    name: str, rgbd: RGBD, stamp_s: float, seq: int, near_m: float, far_m: float
+) -> RGBDFrame:
     return RGBDFrame(
         header=Header(stamp_s=stamp_s, seq=seq, frame_id=f"camera/{name}"),
         camera=name,
@@ -39,10 +41,14 @@ class CameraService(Service):
         self._next_s = 0.0
         self._seq = 0
         self._render_ms = 0.0
+        self._now_s = 0.0
         self._capture: QueuedServer | None = None
 
     def on_start(self) -> None:
-        self._capture = self.queued_server(keys.camera_capture(self.driver.spec.name, self.robot), CaptureRequest)
+        key = keys.camera_capture(self.driver.spec.name, self.robot)
+        self._capture = self.serve_queued(
+            key, CaptureRequest, lambda _req: self._frame(self._now_s)
+        )
 
     def health_info(self) -> dict[str, str | int | float | bool]:
         s = self.driver.spec
@@ -67,9 +73,12 @@ class CameraService(Service):
 
     def tick(self, sim_time_s: float) -> None:
         """Called by the sim host after each physics step, on the sim thread."""
+        self._now_s = sim_time_s
         if self._capture is not None:
-            self._capture.poll(lambda _req: self._frame(sim_time_s))
+            self._capture.poll()
         rate = self.driver.spec.rate_hz
         if rate > 0 and sim_time_s + 1e-9 >= self._next_s:
             self._next_s = sim_time_s + 1.0 / rate
-            self.publish(keys.camera_rgbd(self.driver.spec.name, self.robot), self._frame(sim_time_s))
+            self.publish(
+                keys.camera_rgbd(self.driver.spec.name, self.robot), self._frame(sim_time_s)
+            )

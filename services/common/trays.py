@@ -1,14 +1,30 @@
-"""Tray sizes (``layouts/trays.yaml``): read by the sim host, perception and packing."""
+"""Tray sizes (``layouts/trays.yaml``): read by the sim host, perception and packing.
+
+The file in use is ``layouts/trays.yaml``, or the one the ``STOWBOT_TRAYS`` environment
+variable names. :func:`save_trays` validates every entry, checks that the text it is about to
+write reads back to the same trays, and only then replaces the file atomically.
+"""
 
 from __future__ import annotations
 
+import math
+import os
+import re
 from pathlib import Path
 
 import msgspec
 
-from services.common.yamlio import load_typed
+from services.common.yamlio import atomic_write_text, convert_typed, load_typed, parse_with_lines
 
 TRAYS_PATH = Path(__file__).resolve().parents[2] / "layouts" / "trays.yaml"
+TRAYS_ENV = "STOWBOT_TRAYS"
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+HEADER = "# Tray sizes (inner usable area). Edit with `stowbot tray add|edit|remove`.\n"
+
+
+def _check_range(name: str, v: float, lo: float, hi: float) -> None:
+    if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
+        raise ValueError(f"{name} must be a number between {lo:g} and {hi:g} mm, got {v}")
 
 
 class TraySize(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
@@ -23,13 +39,61 @@ class TraySize(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
             ("depth_mm", self.depth_mm, 50, 2000),
             ("rim_height_mm", self.rim_height_mm, 0, 200),
         ):
-            if not (lo <= v <= hi):
-                raise ValueError(f"{name} must be between {lo} and {hi} mm, got {v}")
+            _check_range(name, v, lo, hi)
+        if not all(math.isfinite(c) and 0 <= c <= 1 for c in self.color):
+            raise ValueError(f"color must be 3 numbers in [0, 1], got {list(self.color)}")
 
 
 class TrayFile(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     trays: dict[str, TraySize]
 
 
-def load_trays(path: Path = TRAYS_PATH) -> dict[str, TraySize]:
-    return load_typed(path, TrayFile).trays
+def trays_path() -> Path:
+    """The trays file in use: ``$STOWBOT_TRAYS`` if set, else ``layouts/trays.yaml``."""
+    env = os.environ.get(TRAYS_ENV)
+    return Path(env) if env else TRAYS_PATH
+
+
+def load_trays(path: Path | None = None) -> dict[str, TraySize]:
+    return load_typed(path or trays_path(), TrayFile).trays
+
+
+def check_tray_name(name: str) -> None:
+    if not NAME_PATTERN.match(name):
+        raise ValueError(
+            f"tray name {name!r} must start with a letter or digit and hold only letters, "
+            "digits, '_', '-' and '.'"
+        )
+
+
+def _number(v: float) -> str:
+    """Shortest text that reads back as the same float (integers without a decimal point)."""
+    return str(int(v)) if float(v).is_integer() else repr(float(v))
+
+
+def dump_trays(trays: dict[str, TraySize]) -> str:
+    """The YAML text of a trays file (header comment, one block per tray, in ``trays`` order)."""
+    lines = [HEADER.rstrip("\n"), "trays:"]
+    for name, t in trays.items():
+        lines += [
+            f"  {name}:",
+            f"    width_mm: {_number(t.width_mm)}",
+            f"    depth_mm: {_number(t.depth_mm)}",
+            f"    rim_height_mm: {_number(t.rim_height_mm)}",
+            f"    color: [{', '.join(_number(c) for c in t.color)}]",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def save_trays(trays: dict[str, TraySize], path: Path | None = None) -> Path:
+    """Validate ``trays`` and write them atomically; the old file stays if anything is wrong."""
+    path = path or trays_path()
+    for name, size in trays.items():
+        check_tray_name(name)
+        msgspec.convert(msgspec.to_builtins(size), TraySize)  # re-runs the checks
+    text = dump_trays(trays)
+    data, lines = parse_with_lines(text, str(path))
+    if convert_typed(data, TrayFile, str(path), lines).trays != trays:
+        raise ValueError("the trays file text does not read back to the same trays")
+    atomic_write_text(path, text)
+    return path

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import re
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -18,6 +19,14 @@ import msgspec
 import yaml
 
 T = TypeVar("T")
+
+
+class FieldProblem(ValueError):
+    """Raised by a cross-field check given to :func:`load_typed`; ``path`` locates the field."""
+
+    def __init__(self, path: tuple, problem: str):
+        self.path = path
+        super().__init__(problem)
 
 
 class ConfigError(ValueError):
@@ -38,7 +47,10 @@ def _plain(node: yaml.Node, lines: dict[tuple, int], path: tuple) -> Any:
             key = yaml.safe_load(yaml.serialize(key_node))
             if key in out:
                 raise ConfigError(
-                    key_node.start_mark.name, key_node.start_mark.line + 1, str(key), "duplicate key"
+                    key_node.start_mark.name,
+                    key_node.start_mark.line + 1,
+                    str(key),
+                    "duplicate key",
                 )
             out[key] = _plain(value_node, lines, (*path, key))
         return out
@@ -54,7 +66,9 @@ def parse_with_lines(text: str, name: str) -> tuple[Any, dict[tuple, int]]:
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark else None
-        raise ConfigError(name, line, None, f"not valid YAML: {getattr(exc, 'problem', exc)}") from exc
+        raise ConfigError(
+            name, line, None, f"not valid YAML: {getattr(exc, 'problem', exc)}"
+        ) from exc
     lines: dict[tuple, int] = {}
     if node is None:
         return None, lines
@@ -98,12 +112,18 @@ def convert_typed(data: Any, type_: type[T], name: str, lines: dict[tuple, int])
         if m:
             path = _split_msgspec_path(m.group(2) or m.group(1))
             problem = msg[: m.start()] + (" (a key)" if m.group(2) else "")
+            unknown = re.match(r"Object contains unknown field `([^`]+)`", problem)
+            if unknown:
+                path = (*path, unknown.group(1))
             raise ConfigError(name, _line_for(lines, path), _dotted(path) or None, problem) from exc
         raise ConfigError(name, _line_for(lines, ()), None, msg) from exc
 
 
-def load_typed(path: Path | str, type_: type[T]) -> T:
-    """Read a YAML file as ``type_`` or raise ConfigError naming file, line and field."""
+def load_typed(path: Path | str, type_: type[T], check: Callable[[T], None] | None = None) -> T:
+    """Read a YAML file as ``type_`` or raise ConfigError naming file, line and field.
+
+    ``check`` runs cross-file checks on the result and raises FieldProblem to locate a field.
+    """
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -112,7 +132,15 @@ def load_typed(path: Path | str, type_: type[T]) -> T:
     data, lines = parse_with_lines(text, str(path))
     if data is None:
         raise ConfigError(path, None, None, "file is empty")
-    return convert_typed(data, type_, str(path), lines)
+    result = convert_typed(data, type_, str(path), lines)
+    if check is not None:
+        try:
+            check(result)
+        except FieldProblem as exc:
+            raise ConfigError(
+                path, _line_for(lines, exc.path), _dotted(exc.path), str(exc)
+            ) from exc
+    return result
 
 
 def atomic_write_text(path: Path | str, text: str, backup: bool = False) -> None:

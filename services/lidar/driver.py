@@ -13,7 +13,6 @@ from services.sim.geometry import matrix_to_quat_wxyz, quat_wxyz_to_matrix, rpy_
 from services.sim.spec import LidarSpec
 from services.sim.world import World
 
-
 _MARCH_STEP_M = 0.01
 
 
@@ -28,7 +27,9 @@ class LidarDriver:
         self.spec = spec
         self._physx = world.scene.physx_system
         self._angles = scan_angles(spec)
-        self._dirs_local = np.stack([np.cos(self._angles), np.sin(self._angles), np.zeros_like(self._angles)], 1)
+        self._dirs_local = np.stack(
+            [np.cos(self._angles), np.sin(self._angles), np.zeros_like(self._angles)], 1
+        )
         self._rng = np.random.default_rng(seed)
         self._local = sapien.Pose(
             p=spec.pose.xyz_m, q=matrix_to_quat_wxyz(rpy_to_matrix(np.deg2rad(spec.pose.rpy_deg)))
@@ -89,5 +90,7 @@ class LidarDriver:
                 break
         finite = np.isfinite(ranges)
         if self.spec.noise_std_m > 0:
-            ranges[finite] += self._rng.normal(0.0, self.spec.noise_std_m, int(finite.sum())).astype(np.float32)
+            ranges[finite] += self._rng.normal(
+                0.0, self.spec.noise_std_m, int(finite.sum())
+            ).astype(np.float32)
         return ranges, t

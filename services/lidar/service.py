@@ -27,8 +27,13 @@ class LidarService(Service):
 
     def health_info(self) -> dict[str, str | int | float | bool]:
         s = self.driver.spec
-        return {"lidar": s.name, "rays": len(self.driver.angles), "rate_hz": s.rate_hz,
-                "scans": self._seq, "scan_ms": round(self._scan_ms, 1)}
+        return {
+            "lidar": s.name,
+            "rays": len(self.driver.angles),
+            "rate_hz": s.rate_hz,
+            "scans": self._seq,
+            "scan_ms": round(self._scan_ms, 1),
+        }
 
     def reset_schedule(self) -> None:
         self._next_s = 0.0

@@ -64,7 +64,9 @@ def homogeneous(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
     return t
 
 
-def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0, 0, 1.0])) -> np.ndarray:
+def look_at(
+    eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0, 0, 1.0])
+) -> np.ndarray:
     """Rotation of a SAPIEN camera frame (x forward, y left, z up) looking from eye to target."""
     fwd = np.asarray(target, float) - np.asarray(eye, float)
     fwd /= np.linalg.norm(fwd)

@@ -68,7 +68,7 @@ class SimHost(Service):
         session: zenoh.Session | None = None,
         bus: BusConfig | None = None,
     ):
-        super().__init__("sim", robot=robot, session=session, config=bus)
+        super().__init__("sim", robot=robot, session=session, bus=bus)
         self.config = config
         self.scene_spec: Scene = load_scene(config.scene)
         self.world: World = self._build(config.seed)
@@ -107,7 +107,7 @@ class SimHost(Service):
         self.lidars = [LidarService(d, robot=self.robot, session=self.session) for d in lidars]
         for s in (*self.cameras, *self.lidars):
             s.start()
-        self._control = self.queued_server(keys.SIM_CONTROL, SimCommand)
+        self._control = self.serve_queued(keys.SIM_CONTROL, SimCommand, self._on_control)
         self.subscribe(keys.joint_targets(self.robot), JointTargets, self._inbox.put)
         self.subscribe(keys.base_goal(self.robot), BaseGoal, self._inbox.put)
 
@@ -197,8 +197,13 @@ class SimHost(Service):
         self._next_state_s = self._sim_time_s + 1.0 / self.config.state_rate_hz
         self.publish(
             keys.SIM_CLOCK,
-            Clock(sim_time_s=self._sim_time_s, step=self._step, dt_s=self.world.dt_s,
-                  paused=self._paused, realtime_factor=self._rtf),
+            Clock(
+                sim_time_s=self._sim_time_s,
+                step=self._step,
+                dt_s=self.world.dt_s,
+                paused=self._paused,
+                realtime_factor=self._rtf,
+            ),
         )
         robot = self.world.robot
         if robot is not None:
@@ -220,7 +225,7 @@ class SimHost(Service):
             except queue.Empty:
                 break
         assert self._control is not None
-        self._control.poll(self._on_control)
+        self._control.poll()
         if self._paused:
             for s in self.cameras:  # capture requests are answered while paused too
                 s.tick(self._sim_time_s)
@@ -244,6 +249,10 @@ class SimHost(Service):
                     time.sleep(ahead)
                 elif ahead < -0.5:  # cannot keep up: do not try to catch up later
                     wall0, sim0 = now, self._sim_time_s
+
+    def request_stop(self) -> None:
+        """Ask the loop to end (safe from a signal handler or another thread)."""
+        self._stop.set()
 
     def run_in_thread(self) -> threading.Thread:
         self._thread = threading.Thread(target=self.run, name="sim-host", daemon=True)

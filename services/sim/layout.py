@@ -75,15 +75,17 @@ def sample_layout(
     scene: Scene,
     catalog: dict[str, ObjectModel],
     seed: int,
-    support_heights_m: dict[str, float],
-    support_centers_m: dict[str, tuple[float, float]],
+    supports: dict[str, tuple[float, float, float, float]],
 ) -> list[PlacedObject]:
+    """Place every object of ``scene``. ``supports`` maps a surface name (a table, the tray,
+    ``shelf:1``...) to (x, y, yaw, z) of its frame; an object's ``pose`` is given in it."""
     rng = np.random.default_rng(seed)
     n = len(scene.objects)
     random_posture = [i for i, o in enumerate(scene.objects) if o.posture is None]
     non_default = set(
-        rng.choice(random_posture, size=min(scene.non_default_count, len(random_posture)), replace=False)
-        .tolist()
+        rng.choice(
+            random_posture, size=min(scene.non_default_count, len(random_posture)), replace=False
+        ).tolist()
     )
     placed: list[PlacedObject] = []
     taken: list[tuple[float, float, float]] = []  # x, y, radius of objects on the search floor
@@ -96,15 +98,21 @@ def sample_layout(
             posture = choices[int(rng.integers(len(choices)))]
         else:
             posture = (Posture.DEFAULT, Posture.DEFAULT_ROTATED)[int(rng.integers(2))]
-        yaw = np.deg2rad(spec.pose.yaw_deg) if spec.pose else float(rng.uniform(-np.pi, np.pi))
-        rotation = posture_rotation(posture, yaw)
         support = spec.support or "floor"
-        if support != "floor" and support not in support_heights_m:
-            raise ValueError(f"object {spec.name or spec.type!r} is on unknown furniture {support!r}")
-        base_z = support_heights_m.get(support, 0.0)
+        if support != "floor" and support not in supports:
+            raise ValueError(
+                f"object {spec.name or spec.type!r} rests on unknown furniture {support!r}; "
+                f"known: {', '.join(sorted(supports))}"
+            )
+        cx, cy, s_yaw, base_z = supports.get(support, (0.0, 0.0, 0.0, 0.0))
+        yaw = s_yaw + (
+            np.deg2rad(spec.pose.yaw_deg) if spec.pose else float(rng.uniform(-np.pi, np.pi))
+        )
+        rotation = posture_rotation(posture, yaw)
         if spec.pose is not None:
-            cx, cy = support_centers_m.get(support, (0.0, 0.0))
-            xy = np.array([cx + spec.pose.x_m, cy + spec.pose.y_m])
+            xy = np.array([cx, cy]) + rot_z(s_yaw)[:2, :2] @ np.array(
+                [spec.pose.x_m, spec.pose.y_m]
+            )
         else:
             xy = _free_spot(scene, model, rotation, taken, rng)
         radius = footprint_radius_m(model, rotation)
@@ -131,10 +139,15 @@ def _free_spot(scene, model, rotation, taken, rng, tries: int = 500) -> np.ndarr
     radius = footprint_radius_m(model, rotation)
     half = np.asarray(area.size_m) / 2 - radius
     if np.any(half <= 0):
-        raise ValueError(f"search area {area.size_m} is too small for an object of radius {radius:.3f} m")
+        raise ValueError(
+            f"search area {area.size_m} is too small for an object of radius {radius:.3f} m"
+        )
     for _ in range(tries):
         xy = np.asarray(area.center_m) + rng.uniform(-half, half)
-        if all(np.hypot(xy[0] - x, xy[1] - y) >= r + radius + area.min_separation_m for x, y, r in taken):
+        if all(
+            np.hypot(xy[0] - x, xy[1] - y) >= r + radius + area.min_separation_m
+            for x, y, r in taken
+        ):
             return xy
     raise ValueError(
         f"could not place {len(taken) + 1} objects {area.min_separation_m} m apart in a "

@@ -29,6 +29,20 @@ ARM_JOINTS = (
     "wrist_roll_joint",
 )
 TCP_LINK = "gripper_link"  # its origin lies between the finger pads
+BASE_LINKS = ("base_link", "r_wheel_link", "l_wheel_link")
+# PhysX ignores contacts between shapes that share a bit of collision group 2. The base is
+# moved by its planar joints, so its wheels and body must not rub on the floor (as in
+# mani-skill's Fetch); the floor gets the same bit in world.py.
+FLOOR_IGNORE_BIT = 30
+
+
+def ignore_floor_contacts(body: sapien.physx.PhysxRigidBaseComponent) -> None:
+    """Give every collision shape of a body the floor-ignore bit in collision group 2."""
+    for shape in body.get_collision_shapes():
+        groups = shape.get_collision_groups()
+        groups[2] |= 1 << FLOOR_IGNORE_BIT
+        shape.set_collision_groups(groups)
+
 
 # Arm folded beside the body, out of the head camera's view; head tilted to the floor ahead.
 STOW_QPOS = {
@@ -113,17 +127,27 @@ class Robot:
     def qvel(self) -> np.ndarray:
         return self.articulation.get_qvel()
 
-    def command(self, names: list[str], positions: list[float], now_s: float, duration_s: float) -> None:
+    def command(
+        self, names: list[str], positions: list[float], now_s: float, duration_s: float
+    ) -> None:
         idx = np.array([self.index(n) for n in names], dtype=int)
         limits = np.array([self.articulation.get_active_joints()[i].get_limits()[0] for i in idx])
         goal = np.clip(np.asarray(positions, float), limits[:, 0], limits[:, 1])
         self.trajectories = [t for t in self.trajectories if not set(t.indices) & set(idx)]
         self.trajectories.append(
-            Trajectory(indices=idx, start=self.targets[idx].copy(), goal=goal, t0_s=now_s, duration_s=duration_s)
+            Trajectory(
+                indices=idx,
+                start=self.targets[idx].copy(),
+                goal=goal,
+                t0_s=now_s,
+                duration_s=duration_s,
+            )
         )
 
     def drive_base(self, x_m: float, y_m: float, yaw_rad: float, max_speed_m_s: float) -> None:
-        self.base_motion = BaseMotion(goal=np.array([x_m, y_m, yaw_rad]), max_speed_m_s=max_speed_m_s)
+        self.base_motion = BaseMotion(
+            goal=np.array([x_m, y_m, yaw_rad]), max_speed_m_s=max_speed_m_s
+        )
 
     def update(self, now_s: float, dt_s: float) -> None:
         """Advance trajectories and base motion; set drive targets and gravity compensation."""
@@ -183,6 +207,9 @@ def load_fetch(
         j.set_drive_properties(stiffness, damping, force, "force")
         if j.name in FINGER_JOINTS:
             j.set_limits([[0.0, gripper_opening_m / 2]])
+    for link in art.get_links():
+        if link.name in BASE_LINKS:
+            ignore_floor_contacts(link)
     qpos = np.zeros(len(names))
     for n, v in STOW_QPOS.items():
         qpos[names.index(n)] = v
@@ -190,6 +217,4 @@ def load_fetch(
         qpos[names.index(n)] = v
     art.set_qpos(qpos)
     art.set_qvel(np.zeros(len(names)))
-    # Fetch's self-collisions between adjacent links are filtered by the URDF loader; the base
-    # links are heavy enough that the planar joints drive it like a holonomic platform.
     return Robot(articulation=art, joint_names=names, targets=qpos.copy())

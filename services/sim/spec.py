@@ -12,7 +12,7 @@ from pathlib import Path
 
 import msgspec
 
-from services.common.yamlio import ConfigError, load_typed
+from services.common.yamlio import ConfigError, FieldProblem, load_typed
 
 SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
 CATALOG_PATH = SCENES_DIR / "catalog.yaml"
@@ -182,7 +182,7 @@ class Furniture(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     board_thickness_m: float = 0.02
     wall_m: float = 0.01  # container / tray wall thickness
     tray: str | None = None  # tray: a name from layouts/trays.yaml
-    support: str | None = None  # tray: the table it rests on
+    support: str | None = None  # the furniture it rests on (a tray or container on a table)
     color: tuple[float, ...] = (0.6, 0.45, 0.3)
 
     def __post_init__(self) -> None:
@@ -264,7 +264,9 @@ def scene_path(name_or_path: str) -> Path:
     candidate = SCENES_DIR / f"{name_or_path}.yaml"
     if candidate.exists():
         return candidate
-    raise ConfigError(candidate, None, None, f"no scene named {name_or_path!r} (see `stowbot scene list`)")
+    raise ConfigError(
+        candidate, None, None, f"no scene named {name_or_path!r} (see `stowbot scene list`)"
+    )
 
 
 def list_scenes() -> list[Path]:
@@ -272,13 +274,16 @@ def list_scenes() -> list[Path]:
 
 
 def load_scene(name_or_path: str) -> Scene:
+    """Load and validate a scene, including its object types against the catalog."""
     path = scene_path(name_or_path)
-    scene = load_typed(path, Scene)
-    catalog = load_catalog()
-    for i, obj in enumerate(scene.objects):
-        if obj.type not in catalog.objects:
-            raise ConfigError(
-                path, None, f"objects[{i}].type",
-                f"unknown object type {obj.type!r}; known: {', '.join(sorted(catalog.objects))}",
-            )
-    return scene
+    known = load_catalog().objects
+
+    def check(scene: Scene) -> None:
+        for i, obj in enumerate(scene.objects):
+            if obj.type not in known:
+                raise FieldProblem(
+                    ("objects", i, "type"),
+                    f"unknown object type {obj.type!r}; known: {', '.join(sorted(known))}",
+                )
+
+    return load_typed(path, Scene, check)

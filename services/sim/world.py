@@ -15,7 +15,7 @@ import sapien
 from services.common.trays import TraySize, load_trays
 from services.sim.geometry import matrix_to_quat_wxyz, rot_z, rpy_to_matrix
 from services.sim.layout import PlacedObject, sample_layout
-from services.sim.robot import Robot, load_fetch
+from services.sim.robot import Robot, ignore_floor_contacts, load_fetch
 from services.sim.spec import (
     Catalog,
     Furniture,
@@ -97,7 +97,10 @@ def _table_boxes(w, d, h, top=0.03, leg=0.04):
     for sx in (-1, 1):
         for sy in (-1, 1):
             boxes.append(
-                ((sx * (w / 2 - leg), sy * (d / 2 - leg), (h - top) / 2), (leg / 2, leg / 2, (h - top) / 2))
+                (
+                    (sx * (w / 2 - leg), sy * (d / 2 - leg), (h - top) / 2),
+                    (leg / 2, leg / 2, (h - top) / 2),
+                )
             )
     return boxes
 
@@ -124,58 +127,66 @@ def _bin_boxes(w, d, h, wall, floor):
     ]
 
 
-def _build_furniture(scene, specs, trays: dict[str, TraySize], phys_mat) -> dict[str, FurnitureInfo]:
+def _build_furniture(
+    scene, specs, trays: dict[str, TraySize], phys_mat
+) -> dict[str, FurnitureInfo]:
+    """Furniture on the floor first, then what rests on it (a tray or a container on a table)."""
     out: dict[str, FurnitureInfo] = {}
-    for f in specs:  # trays last: they rest on tables
-        if f.kind is FurnitureKind.TRAY:
-            continue
-        w, d, h = f.size_m
-        yaw = np.deg2rad(f.pose.yaw_deg)
-        center = np.array([f.pose.x_m, f.pose.y_m])
-        if f.kind is FurnitureKind.TABLE:
-            boxes, top = _table_boxes(w, d, h), h
-        elif f.kind is FurnitureKind.SHELF:
-            boxes, top = _shelf_boxes(w, d, h, f.tiers_m, f.board_thickness_m), f.tiers_m[0]
-        else:
-            boxes, top = _bin_boxes(w, d, h, f.wall_m, f.wall_m), f.wall_m
-        entity = _build_static_boxes(scene, f.name, boxes, f.color, center, yaw, phys_mat)
-        out[f.name] = FurnitureInfo(
-            spec=f, center_m=center, yaw_rad=yaw, top_z_m=top, size_m=np.array(f.size_m), entity=entity
-        )
-    for f in specs:
-        if f.kind is not FurnitureKind.TRAY:
-            continue
-        if f.tray not in trays:
-            raise ValueError(f"tray {f.name!r}: no tray size named {f.tray!r} in layouts/trays.yaml")
-        size = trays[f.tray]
-        base_z = 0.0
-        center = np.array([f.pose.x_m, f.pose.y_m])
-        yaw = np.deg2rad(f.pose.yaw_deg)
+    for f in sorted(specs, key=lambda f: f.support is not None):
+        base_z, center, yaw = 0.0, np.array([f.pose.x_m, f.pose.y_m]), np.deg2rad(f.pose.yaw_deg)
         if f.support is not None:
             if f.support not in out:
-                raise ValueError(f"tray {f.name!r} is on unknown furniture {f.support!r}")
-            support = out[f.support]
-            base_z = support.top_z_m
-            center = support.center_m + rot_z(support.yaw_rad)[:2, :2] @ center
-            yaw += support.yaw_rad
-        w, d = size.width_mm / 1000 + 2 * f.wall_m, size.depth_mm / 1000 + 2 * f.wall_m
-        rim = size.rim_height_mm / 1000 + TRAY_FLOOR_M
-        boxes = [((x, y, base_z + z), half) for (x, y, z), half in _bin_boxes(w, d, rim, f.wall_m, TRAY_FLOOR_M)]
-        entity = _build_static_boxes(scene, f.name, boxes, size.color, center, yaw, phys_mat)
+                raise ValueError(f"{f.name!r} rests on unknown furniture {f.support!r}")
+            below = out[f.support]
+            base_z = below.top_z_m
+            center = below.center_m + rot_z(below.yaw_rad)[:2, :2] @ center
+            yaw += below.yaw_rad
+        if f.kind is FurnitureKind.TRAY:
+            if f.tray not in trays:
+                raise ValueError(
+                    f"tray {f.name!r}: no tray size named {f.tray!r} in layouts/trays.yaml"
+                )
+            size = trays[f.tray]
+            w, d = size.width_mm / 1000 + 2 * f.wall_m, size.depth_mm / 1000 + 2 * f.wall_m
+            h = size.rim_height_mm / 1000 + TRAY_FLOOR_M
+            boxes, top, color = (
+                _bin_boxes(w, d, h, f.wall_m, TRAY_FLOOR_M),
+                TRAY_FLOOR_M,
+                size.color,
+            )
+        else:
+            w, d, h = f.size_m
+            color = f.color
+            if f.kind is FurnitureKind.TABLE:
+                boxes, top = _table_boxes(w, d, h), h
+            elif f.kind is FurnitureKind.SHELF:
+                boxes, top = _shelf_boxes(w, d, h, f.tiers_m, f.board_thickness_m), f.tiers_m[0]
+            else:
+                boxes, top = _bin_boxes(w, d, h, f.wall_m, f.wall_m), f.wall_m
+        boxes = [((x, y, base_z + z), half) for (x, y, z), half in boxes]
+        entity = _build_static_boxes(scene, f.name, boxes, color, center, yaw, phys_mat)
         out[f.name] = FurnitureInfo(
-            spec=f, center_m=center, yaw_rad=yaw, top_z_m=base_z + TRAY_FLOOR_M,
-            size_m=np.array([w, d, rim]), entity=entity,
+            spec=f,
+            center_m=center,
+            yaw_rad=yaw,
+            top_z_m=base_z + top,
+            size_m=np.array([w, d, h]),
+            entity=entity,
         )
     return out
 
 
-def _support_surfaces(furniture: dict[str, FurnitureInfo]):
-    heights, centers = {}, {}
+def _support_surfaces(
+    furniture: dict[str, FurnitureInfo],
+) -> dict[str, tuple[float, float, float, float]]:
+    """Surface frames objects can rest on: (x, y, yaw, z) per furniture and per shelf tier."""
+    out = {}
     for name, f in furniture.items():
-        heights[name], centers[name] = f.top_z_m, (float(f.center_m[0]), float(f.center_m[1]))
+        x, y = float(f.center_m[0]), float(f.center_m[1])
+        out[name] = (x, y, f.yaw_rad, f.top_z_m)
         for i, z in enumerate(f.spec.tiers_m):
-            heights[f"{name}:{i}"], centers[f"{name}:{i}"] = z, centers[name]
-    return heights, centers
+            out[f"{name}:{i}"] = (x, y, f.yaw_rad, z)
+    return out
 
 
 def _marker_texture(dictionary: str, marker_id: int, px: int = 96) -> sapien.render.RenderTexture2D:
@@ -187,41 +198,51 @@ def _marker_texture(dictionary: str, marker_id: int, px: int = 96) -> sapien.ren
     return sapien.render.RenderTexture2D(rgba, "R8G8B8A8Unorm", filter_mode="nearest")
 
 
-_FACE_AXES = {"+x": (0, 1), "-x": (0, -1), "+y": (1, 1), "-y": (1, -1), "+z": (2, 1), "-z": (2, -1)}
+# Per face: (axis, sign, right, up) with right x up = the outward normal, so that a marker reads
+# unmirrored from outside the object (a mirrored ArUco marker is not detected).
+_FACES = {
+    "+z": (2, 1, (1, 0, 0), (0, 1, 0)),
+    "-z": (2, -1, (1, 0, 0), (0, -1, 0)),
+    "+x": (0, 1, (0, 1, 0), (0, 0, 1)),
+    "-x": (0, -1, (0, -1, 0), (0, 0, 1)),
+    "+y": (1, 1, (-1, 0, 0), (0, 0, 1)),
+    "-y": (1, -1, (1, 0, 0), (0, 0, 1)),
+}
 
 
-def _marker_quad(model: ObjectModel, marker: MarkerSpec, tex) -> sapien.render.RenderShapeTriangleMesh:
+def _marker_quad(
+    model: ObjectModel, marker: MarkerSpec, tex
+) -> sapien.render.RenderShapeTriangleMesh:
     """A textured square on one face of the object's bounding box (0.5 mm proud of it)."""
     from services.sim.layout import model_points
 
     pts = model_points(model)
     lo, hi = pts.min(0), pts.max(0)
-    axis, sign = _FACE_AXES[marker.face]
-    # Quad side includes the white quiet zone drawn around the marker (1/6 of the side each way).
+    axis, sign, right, up = _FACES[marker.face]
+    # The quad includes the white quiet zone drawn around the marker (1/6 of its side each way).
     s = marker.side_m * (1 + 2 / 6) / 2
-    u, v = [a for a in range(3) if a != axis]
     center = (lo + hi) / 2
     center[axis] = (hi if sign > 0 else lo)[axis] + sign * 0.0005
-    corners = []
-    for du, dv in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
-        c = center.copy()
-        c[u] += du * s
-        c[v] += dv * s
-        corners.append(c)
+    r, u = np.asarray(right, float), np.asarray(up, float)
+    corners = [center + s * (dr * r + du * u) for dr, du in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
     verts = np.array(corners, np.float32)
     normal = np.zeros(3, np.float32)
     normal[axis] = sign
-    tris = np.array([[0, 1, 2], [0, 2, 3]] if sign > 0 else [[0, 2, 1], [0, 3, 2]], np.uint32)
-    uvs = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)
+    tris = np.array([[0, 1, 2], [0, 2, 3]], np.uint32)
+    uvs = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)  # image row 0 at the top
     mat = sapien.render.RenderMaterial(base_color=[1, 1, 1, 1], roughness=0.9)
     mat.base_color_texture = tex
     return sapien.render.RenderShapeTriangleMesh(verts, tris, np.tile(normal, (4, 1)), uvs, mat)
 
 
-def _build_object(scene, placed: PlacedObject, model: ObjectModel, phys_mat) -> sapien.Entity:
+def _build_object(
+    scene, placed: PlacedObject, model: ObjectModel, phys_mat, extra_visuals=()
+) -> sapien.Entity:
     b = scene.create_actor_builder()
     for part in model.parts:
-        pose = sapien.Pose(p=part.xyz_m, q=matrix_to_quat_wxyz(rpy_to_matrix(np.deg2rad(part.rpy_deg))))
+        pose = sapien.Pose(
+            p=part.xyz_m, q=matrix_to_quat_wxyz(rpy_to_matrix(np.deg2rad(part.rpy_deg)))
+        )
         mat = _material(part.color)
         if part.shape is Shape.BOX:
             half = np.asarray(part.size_m) / 2
@@ -229,12 +250,25 @@ def _build_object(scene, placed: PlacedObject, model: ObjectModel, phys_mat) -> 
             b.add_box_visual(pose=pose, half_size=half, material=mat)
         else:
             p = pose * _CYL_TO_Z
-            b.add_cylinder_collision(pose=p, radius=part.radius_m, half_length=part.height_m / 2, material=phys_mat)
-            b.add_cylinder_visual(pose=p, radius=part.radius_m, half_length=part.height_m / 2, material=mat)
-    entity = b.build(name=placed.name)
-    body = entity.find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
+            b.add_cylinder_collision(
+                pose=p, radius=part.radius_m, half_length=part.height_m / 2, material=phys_mat
+            )
+            b.add_cylinder_visual(
+                pose=p, radius=part.radius_m, half_length=part.height_m / 2, material=mat
+            )
+    # As ActorBuilder.build_entity, but textured marker quads join the render body before it
+    # is added to the entity (SAPIEN cannot add shapes to a body already on an entity).
+    entity = sapien.Entity()
+    entity.name = placed.name
+    render_body = b.build_render_component()
+    for shape in extra_visuals:
+        render_body.attach(shape)
+    entity.add_component(render_body)
+    body = b.build_physx_component()
     body.set_mass(model.mass_kg)
+    entity.add_component(body)
     entity.set_pose(_pose(placed.rotation, placed.position_m))
+    scene.add_entity(entity)
     return entity
 
 
@@ -247,30 +281,45 @@ def build_world(spec: Scene, seed: int | None = None, with_robot: bool = True) -
     scene.add_directional_light([0.3, 0.5, -1.0], [0.9, 0.9, 0.85], shadow=True, shadow_scale=4.0)
     scene.add_point_light([0.0, 0.0, 2.6], [1.2, 1.2, 1.2])
     floor_mat = scene.create_physical_material(1.0, 1.0, 0.0)
-    scene.add_ground(0.0, render_material=_material(spec.floor_color), material=floor_mat)
+    ground = scene.add_ground(0.0, render_material=_material(spec.floor_color), material=floor_mat)
+    ignore_floor_contacts(ground.find_component_by_type(sapien.physx.PhysxRigidStaticComponent))
     static_mat = scene.create_physical_material(0.8, 0.8, 0.0)
     furniture = _build_furniture(scene, spec.furniture, load_trays(), static_mat)
-    heights, centers = _support_surfaces(furniture)
-    placed = sample_layout(spec, catalog.objects, seed, heights, centers)
+    placed = sample_layout(spec, catalog.objects, seed, _support_surfaces(furniture))
     objects: dict[str, tuple[PlacedObject, sapien.Entity]] = {}
     markers: list[MarkerInfo] = []
     for p in placed:
         model = catalog.objects[p.type]
         mat = scene.create_physical_material(model.friction, model.friction, 0.0)
-        entity = _build_object(scene, p, model, mat)
+        quads = []
         for m in model.markers:
             marker_id = len(markers)
-            quad = _marker_quad(model, m, _marker_texture(m.dictionary, marker_id))
-            entity.find_component_by_type(sapien.render.RenderBodyComponent).attach(quad)
-            markers.append(MarkerInfo(object_name=p.name, marker_id=marker_id, dictionary=m.dictionary, side_m=m.side_m, face=m.face))
-        objects[p.name] = (p, entity)
+            quads.append(_marker_quad(model, m, _marker_texture(m.dictionary, marker_id)))
+            markers.append(
+                MarkerInfo(
+                    object_name=p.name,
+                    marker_id=marker_id,
+                    dictionary=m.dictionary,
+                    side_m=m.side_m,
+                    face=m.face,
+                )
+            )
+        objects[p.name] = (p, _build_object(scene, p, model, mat, quads))
     robot = None
     if with_robot:
         b = spec.robot.base
-        robot = load_fetch(scene, (b.x_m, b.y_m, np.deg2rad(b.yaw_deg)), spec.robot.gripper_opening_m)
+        robot = load_fetch(
+            scene, (b.x_m, b.y_m, np.deg2rad(b.yaw_deg)), spec.robot.gripper_opening_m
+        )
     return World(
-        spec=spec, seed=seed, scene=scene, catalog=catalog, robot=robot,
-        furniture=furniture, objects=objects, markers=markers,
+        spec=spec,
+        seed=seed,
+        scene=scene,
+        catalog=catalog,
+        robot=robot,
+        furniture=furniture,
+        objects=objects,
+        markers=markers,
     )
 
 

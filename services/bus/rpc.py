@@ -1,0 +1,224 @@
+"""Request/reply over Zenoh queryables, with typed errors.
+
+A server decodes the query's payload as the request type and answers with the handler's
+message. Failures travel on Zenoh's error channel (``query.reply_err``) as an
+:class:`ErrorReply`: ``bad_request`` for a payload that does not decode, ``internal`` for a
+handler that raised, or whatever code a handler's :class:`RpcError` names. :func:`call`
+turns them back into exceptions.
+
+:func:`serve` answers in Zenoh's callback thread. :class:`QueuedServer` keeps queries in a
+FIFO until its owner calls :meth:`QueuedServer.poll` (the sim host answers from its physics
+loop): a Zenoh Query stays open until it is dropped, so it can be answered later.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from typing import Generic, TypeVar
+
+import zenoh
+
+from services.bus import codec
+from services.bus.codec import DecodeError, Message
+from services.bus.messages import ErrorReply
+
+log = logging.getLogger(__name__)
+
+Req = TypeVar("Req", bound=Message)
+Rep = TypeVar("Rep", bound=Message)
+Handler = Callable[[Req], Message]
+
+
+class RpcError(Exception):
+    """A typed error answer. Raise it in a handler to answer ``code``; :func:`call` raises it."""
+
+    def __init__(self, code: str, message: str, *, key: str = "") -> None:
+        self.code = code
+        self.message = message
+        self.key = key
+        super().__init__(f"{key + ': ' if key else ''}{code}: {message}")
+
+
+class RpcTimeout(RpcError):
+    """Something serves the key but no reply came within the timeout."""
+
+    def __init__(self, key: str, timeout_s: float) -> None:
+        super().__init__("timeout", f"no reply within {timeout_s:g} s", key=key)
+
+
+class RpcUnavailable(RpcError):
+    """Nothing serves the key (or the server dropped the query without answering)."""
+
+    def __init__(self, key: str) -> None:
+        super().__init__("unavailable", "no queryable answered", key=key)
+
+
+class Stats:
+    """Thread-safe message counters; undecodable payloads are logged at most once per
+    ``warn_every_s`` per key, with the count of those not logged."""
+
+    def __init__(self, warn_every_s: float = 5.0) -> None:
+        self.msgs_in = 0
+        self.msgs_out = 0
+        self.decode_errors = 0
+        self._warn_every_s = warn_every_s
+        self._last_warning: dict[str, tuple[float, int]] = {}  # key -> (when, suppressed since)
+        self._lock = threading.Lock()
+
+    def add_in(self) -> None:
+        with self._lock:
+            self.msgs_in += 1
+
+    def add_out(self) -> None:
+        with self._lock:
+            self.msgs_out += 1
+
+    def add_decode_error(self, key: str, exc: Exception) -> None:
+        now = time.monotonic()
+        with self._lock:
+            self.decode_errors += 1
+            when, suppressed = self._last_warning.get(key, (-float("inf"), 0))
+            if now - when < self._warn_every_s:
+                self._last_warning[key] = (when, suppressed + 1)
+                return
+            self._last_warning[key] = (now, 0)
+        more = f" ({suppressed} more since the last warning)" if suppressed else ""
+        log.warning("dropped an undecodable payload on %s: %s%s", key, exc, more)
+
+
+def serve(
+    session: zenoh.Session,
+    key: str,
+    request_type: type[Req],
+    handler: Handler[Req],
+    stats: Stats | None = None,
+) -> zenoh.Queryable:
+    """Answer queries on ``key`` with ``handler(request)``, in Zenoh's callback thread."""
+
+    def on_query(query: zenoh.Query) -> None:
+        with query:
+            _answer(query, key, request_type, handler, stats)
+
+    return session.declare_queryable(key, on_query)
+
+
+class QueuedServer(Generic[Req]):
+    """A queryable whose queries wait until the owner thread calls :meth:`poll`."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        key: str,
+        request_type: type[Req],
+        handler: Handler[Req],
+        stats: Stats | None = None,
+    ) -> None:
+        self.key = key
+        self._request_type = request_type
+        self._handler = handler
+        self._stats = stats
+        self._queryable = session.declare_queryable(key)  # default handler: a FIFO channel
+        self._closed = False
+
+    def poll(self, max_queries: int | None = None) -> int:
+        """Answer the queries waiting now (at most ``max_queries``); return how many."""
+        done = 0
+        while not self._closed and (max_queries is None or done < max_queries):
+            try:
+                query = self._queryable.try_recv()
+            except zenoh.ZError:  # channel closed: undeclared or session closed
+                break
+            if query is None:
+                break
+            with query:
+                _answer(query, self.key, self._request_type, self._handler, self._stats)
+            done += 1
+        return done
+
+    def undeclare(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._queryable.undeclare()
+
+
+def call(
+    session: zenoh.Session,
+    key: str,
+    request: Message,
+    reply_type: type[Rep],
+    timeout_s: float = 2.0,
+) -> Rep:
+    """Send ``request`` to the queryable on ``key`` and return its reply.
+
+    Raises :class:`RpcTimeout`, :class:`RpcUnavailable`, :class:`RpcError` (an ErrorReply)
+    or :class:`DecodeError` (a reply that is not a ``reply_type``).
+    """
+    replies = session.get(key, payload=codec.encode(request), timeout=timeout_s)
+    for reply in replies:
+        return _unwrap(reply, key, reply_type, timeout_s)
+    raise RpcUnavailable(key)
+
+
+def _unwrap(reply: zenoh.Reply, key: str, reply_type: type[Rep], timeout_s: float) -> Rep:
+    sample = reply.ok
+    if sample is not None:
+        try:
+            return codec.decode(sample.payload.to_bytes(), reply_type)
+        except DecodeError as exc:
+            raise DecodeError(f"reply on {key}: {exc}") from exc
+    data = reply.err.payload.to_bytes()
+    try:
+        err = codec.decode(data, ErrorReply)
+    except DecodeError:
+        text = data.decode("utf-8", "replace")
+        if text == "Timeout":  # what Zenoh itself answers when the query times out
+            raise RpcTimeout(key, timeout_s) from None
+        raise RpcError("remote", text, key=key) from None
+    raise RpcError(err.code, err.message, key=key)
+
+
+def _answer(
+    query: zenoh.Query,
+    key: str,
+    request_type: type[Req],
+    handler: Handler[Req],
+    stats: Stats | None,
+) -> None:
+    if stats is not None:
+        stats.add_in()
+    payload = query.payload
+    try:
+        request = codec.decode(payload.to_bytes() if payload is not None else b"", request_type)
+    except DecodeError as exc:
+        if stats is not None:
+            stats.add_decode_error(key, exc)
+        _reply(query, key, ErrorReply(code="bad_request", message=str(exc)), stats)
+        return
+    try:
+        answer = handler(request)
+        if not isinstance(answer, Message):
+            raise TypeError(f"handler returned {type(answer).__name__}, not a Message")
+    except RpcError as exc:
+        answer = ErrorReply(code=exc.code, message=exc.message)
+    except Exception as exc:
+        log.exception("handler for %s failed", key)
+        answer = ErrorReply(code="internal", message=f"{type(exc).__name__}: {exc}")
+    _reply(query, key, answer, stats)
+
+
+def _reply(query: zenoh.Query, key: str, answer: Message, stats: Stats | None) -> None:
+    payload = codec.encode(answer)
+    try:
+        if isinstance(answer, ErrorReply):
+            query.reply_err(payload)
+        else:
+            # A concrete served key is the reply key; a wildcard one answers on the query's.
+            query.reply(key if "*" not in key else query.key_expr, payload)
+    except zenoh.ZError as exc:  # e.g. the session is closing
+        log.warning("could not reply on %s: %s", key, exc)
+        return
+    if stats is not None:
+        stats.add_out()

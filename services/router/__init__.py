@@ -1,0 +1,1 @@
+"""The Zenoh router that `stowbot up` starts: every service and CLI tool connects to it."""

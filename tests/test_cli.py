@@ -1,0 +1,128 @@
+"""The operator CLI end to end: scene commands, clear config errors, `up` + `status`."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+import time
+
+import cv2
+import pytest
+from typer.testing import CliRunner
+
+from cli.main import app
+from services.bus.config import free_tcp_endpoint
+
+runner = CliRunner()
+
+
+def test_version() -> None:
+    result = runner.invoke(app, ["--version"])
+    assert result.exit_code == 0
+    assert result.stdout.startswith("stowbot ")
+
+
+def test_scene_list_shows_shipped_scenes() -> None:
+    result = runner.invoke(app, ["scene", "list"])
+    assert result.exit_code == 0, result.output
+    assert "home_tidyup" in result.stdout and "store" in result.stdout
+
+
+def test_scene_show_lists_objects_and_sensors() -> None:
+    result = runner.invoke(app, ["scene", "show", "home_tidyup"], terminal_width=200)
+    assert result.exit_code == 0, result.output
+    for word in ("coffee_can", "cracker_box", "head", "2D LiDAR", "tray_37x29"):
+        assert word in result.stdout
+
+
+def test_broken_scene_yaml_is_a_clear_error(tmp_path) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(
+        textwrap.dedent("""
+        name: bad
+        robot:
+          cameras:
+            - {name: head, width: lots}
+        """)
+    )
+    for command in (
+        ["scene", "show", str(path)],
+        ["scene", "render", str(path)],
+        ["up", "--scene", str(path)],
+    ):
+        result = runner.invoke(app, command, terminal_width=300)
+        assert result.exit_code == 2, (command, result.output)
+        assert f"{path}:5" in result.output and "robot.cameras[0].width" in result.output
+
+
+def test_render_unknown_camera_names_the_cameras() -> None:
+    result = runner.invoke(app, ["scene", "render", "home_tidyup", "--camera", "nope"])
+    assert result.exit_code == 2
+    assert "head" in result.output
+
+
+@pytest.mark.render
+def test_scene_render_writes_rgb_and_depth_pngs(tmp_path) -> None:
+    out = tmp_path / "frame.png"
+    result = runner.invoke(
+        app,
+        ["scene", "render", "home_tidyup", "--camera", "head", "--out", str(out), "--width", "320"],
+    )
+    assert result.exit_code == 0, result.output
+    rgb = cv2.imread(str(out))
+    depth = cv2.imread(str(tmp_path / "frame_depth.png"))
+    assert rgb.shape == (240, 320, 3) and depth.shape == (240, 320, 3)
+    # The floor is a flat grey; the five coloured objects must show up as saturated pixels.
+    saturation = cv2.cvtColor(rgb, cv2.COLOR_BGR2HSV)[..., 1]
+    assert (saturation > 120).sum() > 500
+
+
+def _stowbot(*args: str, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "cli", *args], capture_output=True, text=True, **kw
+    )
+
+
+@pytest.mark.render
+def test_up_runs_processes_that_status_sees(tmp_path) -> None:
+    endpoint = free_tcp_endpoint()
+    env = {**os.environ, "COLUMNS": "200"}
+    up = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "cli",
+            "up",
+            "--listen",
+            endpoint,
+            "--log-dir",
+            str(tmp_path),
+            "--duration-s",
+            "60",
+            "--realtime-factor",
+            "0",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        seen = ""
+        while time.monotonic() < deadline:
+            status = _stowbot("status", "--connect", endpoint, "--timeout-s", "3", env=env)
+            seen = status.stdout
+            if status.returncode == 0 and all(
+                s in seen for s in ("router", "sim", "camera-head", "lidar-base")
+            ):
+                break
+            time.sleep(1.0)
+        assert all(s in seen for s in ("router", "sim", "camera-head", "lidar-base")), seen
+    finally:
+        up.send_signal(2)  # Ctrl-C
+        out, _ = up.communicate(timeout=90)
+    assert up.returncode == 0, out
+    assert "router: exit code 0" in out and "sim: exit code 0" in out

@@ -1,0 +1,209 @@
+"""The message codec: round trips, and that decoding never trusts its input."""
+
+from __future__ import annotations
+
+import msgspec
+import numpy as np
+import pytest
+
+from services.bus import codec
+from services.bus.codec import DecodeError, NDArray
+from services.bus.messages import (
+    Ack,
+    BaseGoal,
+    CaptureRequest,
+    Clock,
+    ErrorReply,
+    Header,
+    Health,
+    HealthRequest,
+    JointState,
+    JointTargets,
+    LidarScan,
+    RGBDFrame,
+    SimCommand,
+    SimOp,
+    SimStatus,
+)
+
+
+def rgbd(h: int = 4, w: int = 6) -> RGBDFrame:
+    return RGBDFrame(
+        header=Header(stamp_s=2.0, seq=7, frame_id="head_camera"),
+        camera="head",
+        rgb=NDArray.of(np.arange(h * w * 3, dtype=np.uint8).reshape(h, w, 3)),
+        depth_m=NDArray.of(np.full((h, w), 1.25, np.float32)),
+        intrinsics=NDArray.of(np.array([[500.0, 0, 3], [0, 500, 2], [0, 0, 1]])),
+        camera_to_world=NDArray.of(np.eye(4)),
+        near_m=0.1,
+        far_m=8.0,
+    )
+
+
+def lidar() -> LidarScan:
+    return LidarScan(
+        header=Header(stamp_s=1.0),
+        lidar="base",
+        angle_min_rad=-1.5,
+        angle_increment_rad=0.01,
+        range_min_m=0.05,
+        range_max_m=10.0,
+        ranges_m=NDArray.of(np.array([1.0, np.inf, 2.5], np.float32)),
+        lidar_to_world=NDArray.of(np.eye(4)),
+    )
+
+
+MESSAGES = [
+    Clock(sim_time_s=1.5, step=750, dt_s=0.002, paused=False, realtime_factor=0.98),
+    SimCommand(op=SimOp.STEP, steps=10),
+    SimCommand(op=SimOp.RESET, seed=3),
+    SimStatus(
+        scene="home_tidyup",
+        seed=1,
+        sim_time_s=0,
+        step=0,
+        paused=True,
+        physics_hz=500,
+        cameras=["head"],
+        lidars=["base"],
+        robot="fetch",
+    ),
+    JointState(
+        header=Header(stamp_s=0.5), names=["a", "b"], positions=[0.1, 0.2], velocities=[0.0, 0.0]
+    ),
+    JointTargets(names=["a"], positions=[1.0], duration_s=3.0),
+    BaseGoal(x_m=1.0, y_m=-0.5, yaw_rad=0.3),
+    rgbd(),
+    CaptureRequest(),
+    lidar(),
+    Health(
+        service="sim",
+        robot="robot0",
+        pid=1,
+        uptime_s=2.0,
+        msgs_in=1,
+        msgs_out=2,
+        decode_errors=0,
+        info={"scene": "store", "rtf": 0.9, "ok": True, "n": 3},
+    ),
+    HealthRequest(),
+    Ack(detail="done"),
+    ErrorReply(code="bad_request", message="nope"),
+]
+
+
+def _id(msg: codec.Message) -> str:
+    return type(msg).__name__
+
+
+@pytest.mark.parametrize("msg", MESSAGES, ids=[f"{_id(m)}-{i}" for i, m in enumerate(MESSAGES)])
+def test_round_trip(msg: codec.Message) -> None:
+    data = codec.encode(msg)
+    assert codec.decode(data, type(msg)) == msg
+    assert codec.decode_any(data) == msg
+
+
+def test_arrays_come_back_equal_and_read_only() -> None:
+    frame = codec.decode(codec.encode(rgbd()), RGBDFrame)
+    np.testing.assert_array_equal(frame.rgb.numpy(), rgbd().rgb.numpy())
+    assert frame.depth_m.numpy().dtype == np.float32
+    assert not frame.rgb.numpy().flags.writeable
+
+
+def test_big_endian_array_is_stored_little_endian() -> None:
+    a = NDArray.of(np.array([1.0, 2.0], dtype=">f4"))
+    assert a.data == np.array([1.0, 2.0], dtype="<f4").tobytes()
+    np.testing.assert_array_equal(a.numpy(), [1.0, 2.0])
+
+
+def _tamper(msg: codec.Message, field: str, **change: object) -> bytes:
+    plain = msgspec.msgpack.decode(codec.encode(msg))
+    plain[field] = {**plain[field], **change}
+    return msgspec.msgpack.encode(plain)
+
+
+@pytest.mark.parametrize(
+    "data, problem",
+    [
+        (_tamper(rgbd(), "depth_m", data=b"\0" * 10), "bytes do not hold"),
+        (_tamper(rgbd(), "depth_m", dtype="float16"), "not allowed"),
+        (_tamper(rgbd(), "depth_m", dtype="object"), "not allowed"),
+        (_tamper(rgbd(), "depth_m", shape=[-4, -6]), "negative"),
+        (_tamper(rgbd(), "depth_m", shape=[2**32, 2**32], data=b""), "bytes do not hold"),
+        (_tamper(rgbd(), "rgb", shape=[72], data=b"\0" * 72), "rgb must be"),
+        (_tamper(rgbd(), "depth_m", dtype="float64", data=b"\0" * 192), "depth_m must be"),
+    ],
+    ids=[
+        "short-data",
+        "float16",
+        "object",
+        "negative-shape",
+        "overflowing-shape",
+        "flat-rgb",
+        "float64-depth",
+    ],
+)
+def test_malformed_frame_is_rejected(data: bytes, problem: str) -> None:
+    with pytest.raises(DecodeError, match=problem):
+        codec.decode(data, RGBDFrame)
+
+
+@pytest.mark.parametrize(
+    "kwargs, problem",
+    [
+        ({"dtype": "float32", "shape": (2,), "data": b"\0" * 4}, "bytes do not hold"),
+        ({"dtype": "complex64", "shape": (1,), "data": b"\0" * 8}, "not allowed"),
+    ],
+    ids=["wrong-length", "bad-dtype"],
+)
+def test_ndarray_checks_at_construction(kwargs: dict, problem: str) -> None:
+    with pytest.raises(ValueError, match=problem):
+        NDArray(**kwargs)
+
+
+@pytest.mark.parametrize(
+    "data, type_",
+    [
+        (b"", Ack),
+        (b"\xc1\xc1", Ack),
+        (codec.encode(Ack()), Health),
+        (
+            msgspec.msgpack.encode({"type": "JointTargets", "names": ["a"], "positions": []}),
+            JointTargets,
+        ),
+        (msgspec.msgpack.encode({"type": "SimCommand", "op": "explode"}), SimCommand),
+        (
+            msgspec.msgpack.encode({"type": "BaseGoal", "x_m": "far", "y_m": 0, "yaw_rad": 0}),
+            BaseGoal,
+        ),
+    ],
+    ids=["empty", "garbage", "other-type", "failed-check", "bad-enum", "wrong-field-type"],
+)
+def test_decode_raises_decode_error(data: bytes, type_: type[codec.Message]) -> None:
+    with pytest.raises(DecodeError):
+        codec.decode(data, type_)
+
+
+def test_decode_any_rejects_an_unknown_tag() -> None:
+    with pytest.raises(DecodeError):
+        codec.decode_any(msgspec.msgpack.encode({"type": "NoSuchMessage"}))
+
+
+def test_register_refuses_a_second_type_with_the_same_tag() -> None:
+    class Ack(codec.Message):  # the clash is the point
+        pass
+
+    with pytest.raises(TypeError, match="tagged 'Ack'"):
+        codec.register(Ack)
+
+
+def test_summarize_shows_arrays_as_dtype_and_shape() -> None:
+    summary = codec.summarize(rgbd())
+    assert summary["type"] == "RGBDFrame"
+    assert summary["rgb"].startswith("uint8[4, 6, 3] min=0 max=71")
+    assert summary["intrinsics"].startswith("float64[3, 3] [")
+    assert summary["header"] == {"stamp_s": 2.0, "seq": 7, "frame_id": "head_camera"}
+
+
+def test_summarize_shows_enum_values() -> None:
+    assert codec.summarize(SimCommand(op=SimOp.PAUSE))["op"] == "pause"

@@ -1,0 +1,177 @@
+"""The sim host on a real (in-process) Zenoh session: clock, sensors, control, commands."""
+
+from __future__ import annotations
+
+import textwrap
+import threading
+import time
+
+import numpy as np
+import pytest
+import zenoh
+
+from services.bus import keys
+from services.bus.codec import decode
+from services.bus.messages import (
+    BaseGoal,
+    CaptureRequest,
+    Clock,
+    JointState,
+    JointTargets,
+    LidarScan,
+    RGBDFrame,
+    SimCommand,
+    SimOp,
+    SimStatus,
+)
+from services.bus.rpc import RpcError, call
+from services.sim.host import SimHost, SimHostConfig
+
+SCENE = """
+name: host_check
+physics_hz: 500
+robot:
+  base: {x_m: 0.0, y_m: 0.0, yaw_deg: 0.0}
+  cameras:
+    - {name: head, link: head_camera_link, width: 160, height: 120, fovy_deg: 45, rate_hz: 5}
+  lidars:
+    - {name: base, link: laser_link, fov_deg: 180, resolution_deg: 1.0, rate_hz: 10}
+furniture:
+  - {kind: container, name: box, pose: {x_m: 1.5, y_m: 0.0}, size_m: [0.3, 0.6, 0.8]}
+"""
+
+
+class Latest:
+    """Collects the latest decoded message on a key, with an event per arrival."""
+
+    def __init__(self, session: zenoh.Session, key: str, type_):
+        self.msgs: list = []
+        self.event = threading.Event()
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            self.msgs.append(decode(sample.payload.to_bytes(), type_))
+            self.event.set()
+
+        self.sub = session.declare_subscriber(key, on_sample)
+
+    def wait(self, timeout_s: float = 20.0):
+        assert self.event.wait(timeout_s), "no message arrived"
+        return self.msgs[-1]
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory):
+    from services.bus.config import BusConfig, open_session
+
+    path = tmp_path_factory.mktemp("scenes") / "host_check.yaml"
+    path.write_text(textwrap.dedent(SCENE))
+    session = open_session(BusConfig())
+    host = SimHost(SimHostConfig(scene=str(path), realtime_factor=0.0), session=session)
+    host.start()
+    host.run_in_thread()
+    yield host, session
+    host.stop()
+    session.close()
+
+
+def test_clock_and_joint_state_are_published(host) -> None:
+    _, session = host
+    clock = Latest(session, keys.SIM_CLOCK, Clock)
+    joints = Latest(session, keys.joint_state(), JointState)
+    c = clock.wait()
+    assert c.dt_s == pytest.approx(1 / 500)
+    js = joints.wait()
+    assert "head_tilt_joint" in js.names and len(js.positions) == len(js.names)
+
+
+def test_sensors_publish_frames_and_scans(host) -> None:
+    _, session = host
+    frames = Latest(session, keys.camera_rgbd("head"), RGBDFrame)
+    scans = Latest(session, keys.lidar_scan("base"), LidarScan)
+    f = frames.wait()
+    assert f.rgb.shape == (120, 160, 3) and f.depth_m.shape == (120, 160)
+    s = scans.wait()
+    ranges = s.ranges_m.numpy()
+    straight = int(
+        np.argmin(np.abs(s.angle_min_rad + s.angle_increment_rad * np.arange(len(ranges))))
+    )
+    sensor_x = s.lidar_to_world.numpy()[0, 3]
+    assert abs(float(ranges[straight]) - (1.35 - sensor_x)) < 0.03
+
+
+def test_services_are_alive_with_their_own_tokens(host) -> None:
+    _, session = host
+    names = {
+        keys.service_from_alive_key(str(r.ok.key_expr))[1]
+        for r in session.liveliness().get(keys.ALL_ALIVE, timeout=2.0)
+        if r.ok
+    }
+    assert {"sim", "camera-head", "lidar-base"} <= names
+
+
+def test_pause_step_resume(host) -> None:
+    _, session = host
+    st = call(session, keys.SIM_CONTROL, SimCommand(op=SimOp.PAUSE), SimStatus, timeout_s=5)
+    assert st.paused
+    before = call(
+        session, keys.SIM_CONTROL, SimCommand(op=SimOp.STATUS), SimStatus, timeout_s=5
+    ).step
+    after = call(
+        session, keys.SIM_CONTROL, SimCommand(op=SimOp.STEP, steps=25), SimStatus, timeout_s=5
+    ).step
+    assert after - before == 25
+    st = call(session, keys.SIM_CONTROL, SimCommand(op=SimOp.RESUME), SimStatus, timeout_s=5)
+    assert not st.paused and st.cameras == ["head"] and st.lidars == ["base"]
+
+
+def test_step_while_running_is_a_typed_error(host) -> None:
+    _, session = host
+    with pytest.raises(RpcError) as info:
+        call(session, keys.SIM_CONTROL, SimCommand(op=SimOp.STEP, steps=1), SimStatus, timeout_s=5)
+    assert info.value.code == "bad_request"
+
+
+def test_capture_returns_a_fresh_frame(host) -> None:
+    _, session = host
+    frame = call(session, keys.camera_capture("head"), CaptureRequest(), RGBDFrame, timeout_s=10)
+    assert frame.camera == "head" and frame.rgb.numpy().any()
+
+
+def _joint(session, name: str) -> float:
+    js = Latest(session, keys.joint_state(), JointState)
+    js.event.clear()
+    msg = js.wait()
+    return msg.positions[msg.names.index(name)]
+
+
+def _wait_for(session, name: str, target: float, tol: float, timeout_s: float = 30.0) -> float:
+    deadline = time.monotonic() + timeout_s
+    value = _joint(session, name)
+    while abs(value - target) > tol and time.monotonic() < deadline:
+        time.sleep(0.2)
+        value = _joint(session, name)
+    return value
+
+
+def test_joint_targets_move_the_head(host) -> None:
+    _, session = host
+    session.put(
+        keys.joint_targets(),
+        _encode(JointTargets(names=["head_tilt_joint"], positions=[0.2], duration_s=0.5)),
+    )
+    assert _wait_for(session, "head_tilt_joint", 0.2, 0.02) == pytest.approx(0.2, abs=0.02)
+
+
+def test_base_goal_drives_the_base(host) -> None:
+    _, session = host
+    session.put(
+        keys.base_goal(), _encode(BaseGoal(x_m=-0.3, y_m=0.2, yaw_rad=0.3, max_speed_m_s=1.0))
+    )
+    assert _wait_for(session, "root_x_axis_joint", -0.3, 0.01) == pytest.approx(-0.3, abs=0.01)
+    assert _joint(session, "root_y_axis_joint") == pytest.approx(0.2, abs=0.01)
+
+
+def _encode(msg) -> bytes:
+    from services.bus.codec import encode
+
+    return encode(msg)

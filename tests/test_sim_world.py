@@ -1,0 +1,112 @@
+"""The SAPIEN world: deterministic layouts, depth that matches geometry, LiDAR ranges.
+
+These tests read simulator ground truth on purpose: they are evaluators of the sensors.
+"""
+
+from __future__ import annotations
+
+import textwrap
+
+import numpy as np
+import pytest
+
+from services.camera.driver import CameraDriver
+from services.lidar.driver import LidarDriver
+from services.sim.spec import Posture, load_scene
+from services.sim.world import build_world, settle
+
+
+def _poses(world) -> dict[str, np.ndarray]:
+    return {n: np.r_[e.pose.p, e.pose.q] for n, (_, e) in world.objects.items()}
+
+
+def test_same_seed_same_scene() -> None:
+    spec = load_scene("home_tidyup")
+    a, b = build_world(spec, seed=7), build_world(spec, seed=7)
+    settle(a, 0.3)
+    settle(b, 0.3)
+    pa, pb = _poses(a), _poses(b)
+    assert pa.keys() == pb.keys()
+    for name in pa:
+        np.testing.assert_allclose(pa[name], pb[name], atol=1e-6, err_msg=name)
+    assert [p.posture for p, _ in a.objects.values()] == [p.posture for p, _ in b.objects.values()]
+
+
+def test_other_seed_other_layout() -> None:
+    spec = load_scene("home_tidyup")
+    a, b = build_world(spec, seed=1, with_robot=False), build_world(spec, seed=2, with_robot=False)
+    moved = [np.linalg.norm(_poses(a)[n][:2] - _poses(b)[n][:2]) for n in _poses(a)]
+    assert max(moved) > 0.05
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3], ids=lambda s: f"seed{s}")
+def test_tidyup_posture_mix(seed: int) -> None:
+    """The tidy-up scene puts exactly non_default_count objects in a non-default posture."""
+    spec = load_scene("home_tidyup")
+    world = build_world(spec, seed=seed, with_robot=False)
+    postures = [p.posture for p, _ in world.objects.values()]
+    assert sum(not p.is_default for p in postures) == spec.non_default_count
+
+
+@pytest.fixture(scope="module")
+def tidyup_world():
+    world = build_world(load_scene("home_tidyup"), seed=0)
+    settle(world, 0.5)
+    return world
+
+
+@pytest.mark.render
+def test_head_depth_matches_geometry(tidyup_world) -> None:
+    """Depth at the pixel of the top centre of each upright object equals the true distance."""
+    world = tidyup_world
+    frame = CameraDriver(world, world.spec.robot.cameras[0]).capture()
+    world_to_cam = np.linalg.inv(frame.camera_to_world)
+    checked = 0
+    for placed, entity in world.objects.values():
+        if placed.posture not in (Posture.DEFAULT, Posture.DEFAULT_ROTATED):
+            continue
+        model = world.catalog.objects[placed.type]
+        if model.category.value not in ("can",):
+            continue
+        height = model.parts[0].height_m
+        top = entity.pose.to_transformation_matrix() @ np.array([0, 0, height / 2, 1.0])
+        pc = world_to_cam[:3, :3] @ top[:3] + world_to_cam[:3, 3]
+        u, v, w = frame.intrinsics @ pc
+        col, row = int(round(u / w)), int(round(v / w))
+        assert 0 <= row < frame.depth_m.shape[0] and 0 <= col < frame.depth_m.shape[1]
+        # A 3x3 window: the top disc is flat, so every pixel of it has nearly the same depth.
+        patch = frame.depth_m[row - 1 : row + 2, col - 1 : col + 2]
+        assert abs(float(np.median(patch)) - pc[2]) < 0.005, placed.name
+        checked += 1
+    assert checked >= 1
+    assert frame.rgb.shape == (480, 640, 3) and frame.rgb.dtype == np.uint8
+    assert frame.depth_m.dtype == np.float32
+
+
+LIDAR_SCENE = """
+name: lidar_check
+physics_hz: 500
+robot:
+  base: {x_m: 0.0, y_m: 0.0, yaw_deg: 0.0}
+  lidars:
+    - {name: base, link: laser_link, fov_deg: 220, resolution_deg: 0.5, noise_std_m: 0.01}
+furniture:
+  - {kind: container, name: box, pose: {x_m: 2.0, y_m: 0.0}, size_m: [0.3, 0.6, 0.8], wall_m: 0.02}
+"""
+
+
+def test_lidar_sees_box_at_range(tmp_path) -> None:
+    path = tmp_path / "lidar_check.yaml"
+    path.write_text(textwrap.dedent(LIDAR_SCENE))
+    world = build_world(load_scene(str(path)))
+    settle(world, 0.1)
+    driver = LidarDriver(world, world.spec.robot.lidars[0], seed=0)
+    ranges, sensor_to_world = driver.scan()
+    straight = int(np.argmin(np.abs(driver.angles)))
+    sensor_x = sensor_to_world[0, 3]
+    expected = (2.0 - 0.15) - sensor_x  # the box's near face
+    assert abs(float(ranges[straight]) - expected) < 0.02
+    # The box spans +-0.3 m at ~1.6 m: about +-10 deg of rays hit it; nothing else is in range.
+    hits = np.isfinite(ranges)
+    assert 30 <= int(hits.sum()) <= 50
+    assert np.all(np.abs(driver.angles[hits]) < np.deg2rad(12))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from cli import bench, bus, scene, sim, status, up
+from cli import bench, bus, pack_bench, scene, sim, status, up
 
 app = typer.Typer(
     name="stowbot",
@@ -34,6 +34,7 @@ def main(
 app.add_typer(scene.app, name="scene", help="List, inspect and render scenes.")
 app.add_typer(sim.app, name="sim", help="Pause, step, resume or reset the running sim host.")
 app.add_typer(bus.app, name="bus", help="Look at the bus.")
+bench.app.command("packing")(pack_bench.bench_packing)
 app.add_typer(bench.app, name="bench", help="Benchmarks that print figures.")
 app.command("status")(status.status)
 app.command("up")(up.up)

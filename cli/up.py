@@ -72,15 +72,14 @@ def _processes(
     sim_args = ["--scene", scene, "--realtime-factor", str(rtf), "--connect", endpoint]
     if seed is not None:
         sim_args += ["--seed", str(seed)]
+
+    def proc(name: str, module: str, *args: str) -> Proc:
+        return Proc(name=name, argv=_python_module(module, *args), log_path=log_dir / f"{name}.log")
+
     return [
-        Proc(
-            name="router",
-            argv=_python_module("services.router", "--listen", endpoint),
-            log_path=log_dir / "router.log",
-        ),
-        Proc(
-            name="sim", argv=_python_module("services.sim", *sim_args), log_path=log_dir / "sim.log"
-        ),
+        proc("router", "services.router", "--listen", endpoint),
+        proc("sim", "services.sim", *sim_args),
+        proc("packing", "services.packing", "--connect", endpoint),
     ]
 
 

@@ -85,6 +85,9 @@ def _stowbot(*args: str, **kw) -> subprocess.CompletedProcess:
     )
 
 
+EXPECTED = ("router", "sim", "camera-head", "lidar-base", "packing")
+
+
 @pytest.mark.render
 def test_up_runs_processes_that_status_sees(tmp_path) -> None:
     endpoint = free_tcp_endpoint()
@@ -115,14 +118,13 @@ def test_up_runs_processes_that_status_sees(tmp_path) -> None:
         while time.monotonic() < deadline:
             status = _stowbot("status", "--connect", endpoint, "--timeout-s", "3", env=env)
             seen = status.stdout
-            if status.returncode == 0 and all(
-                s in seen for s in ("router", "sim", "camera-head", "lidar-base")
-            ):
+            if status.returncode == 0 and all(s in seen for s in EXPECTED):
                 break
             time.sleep(1.0)
-        assert all(s in seen for s in ("router", "sim", "camera-head", "lidar-base")), seen
+        assert all(s in seen for s in EXPECTED), seen
     finally:
         up.send_signal(2)  # Ctrl-C
         out, _ = up.communicate(timeout=90)
     assert up.returncode == 0, out
-    assert "router: exit code 0" in out and "sim: exit code 0" in out
+    for name in ("router", "sim", "packing"):
+        assert f"{name}: exit code 0" in out

@@ -1,0 +1,86 @@
+"""The packing service: a queryable on ``keys.packing_plan`` that plans one placement.
+
+Thin wrapper: decode the masks, run :func:`plan_placement`, and when the request carries the
+tray's detected corners, convert the tray-frame pose to the world through them.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from services.bus import keys
+from services.bus.service import Service
+from services.packing.algorithm import fit_tray_transform, plan_placement, tray_to_world
+from services.packing.config import GripperSpec, PackingConfig
+from services.packing.messages import PackReply, PackRequest
+
+
+def plan(request: PackRequest, config: PackingConfig) -> PackReply:
+    free = request.free_mask.numpy()
+    cfg = PackingConfig(**{**config.__dict__, "mm_per_px": request.mm_per_px})
+    gripper = (
+        GripperSpec(opening_mm=request.gripper_opening_mm)
+        if request.gripper_opening_mm is not None
+        else None
+    )
+    t0 = time.perf_counter()
+    p = plan_placement(
+        free,
+        request.object_mask.numpy(),
+        grasp_px=request.grasp_px,
+        grasp_axis_rad=request.grasp_axis_rad,
+        gripper=gripper,
+        config=cfg,
+    )
+    ms = (time.perf_counter() - t0) * 1e3
+    if not p.feasible:
+        return PackReply(
+            feasible=False, reason=p.reason, rotations_searched=p.rotations_searched, plan_ms=ms
+        )
+    reply = PackReply(
+        feasible=True,
+        x_mm=p.x_mm,
+        y_mm=p.y_mm,
+        yaw_rad=p.yaw_rad,
+        score=p.score,
+        rotations_searched=p.rotations_searched,
+        plan_ms=ms,
+    )
+    if request.tray_corners_world_m is not None:
+        h, w = free.shape
+        transform = fit_tray_transform(
+            np.asarray(request.tray_corners_world_m.numpy()),
+            width_mm=w * request.mm_per_px,
+            depth_mm=h * request.mm_per_px,
+        )
+        pose = tray_to_world(transform, p.x_mm, p.y_mm, p.yaw_rad)
+        reply.world_x_m, reply.world_y_m = pose.x_m, pose.y_m
+        reply.world_z_m, reply.world_yaw_rad = pose.z_m, pose.yaw_rad
+    return reply
+
+
+class PackingService(Service):
+    def __init__(self, config: PackingConfig | None = None, **kwargs) -> None:
+        super().__init__("packing", **kwargs)
+        self.config = config or PackingConfig()
+        self._plans = 0
+        self._last_ms = 0.0
+
+    def on_start(self) -> None:
+        self.serve(keys.packing_plan(self.robot), PackRequest, self._handle)
+
+    def _handle(self, request: PackRequest) -> PackReply:
+        reply = plan(request, self.config)
+        self._plans += 1
+        self._last_ms = reply.plan_ms
+        return reply
+
+    def health_info(self) -> dict[str, str | int | float | bool]:
+        return {
+            "plans": self._plans,
+            "last_plan_ms": round(self._last_ms, 1),
+            "rotation_step_deg": self.config.rotation_step_deg,
+            "margin_mm": self.config.margin_mm,
+        }

@@ -80,6 +80,7 @@ def _processes(
         proc("router", "services.router", "--listen", endpoint),
         proc("sim", "services.sim", *sim_args),
         proc("packing", "services.packing", "--connect", endpoint),
+        proc("arm", "services.arm", "--connect", endpoint),
     ]
 
 

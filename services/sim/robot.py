@@ -63,6 +63,7 @@ STOW_QPOS = {
 # (stiffness, damping, force limit) per joint group; values measured to hold a grasp at 500 Hz.
 DRIVES = {
     "base": (1e5, 2e4, 1e5),
+    "torso": (1e4, 1e3, 1000.0),  # lifts the whole upper body
     "arm": (3e3, 3e2, 300.0),
     "head": (1e3, 1e2, 100.0),
     "finger": (1e4, 3e2, 200.0),
@@ -190,6 +191,8 @@ def _group(name: str) -> str:
         return "finger"
     if name in HEAD_JOINTS:
         return "head"
+    if name == "torso_lift_joint":
+        return "torso"
     return "arm"
 
 

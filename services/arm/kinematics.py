@@ -1,0 +1,264 @@
+"""Forward kinematics, Jacobians and damped-least-squares IK for a serial chain read from a URDF.
+
+Pure numpy, no simulator: the arm service plans from the URDF and the joint states it reads on
+the bus, exactly as it would on a real robot. IK respects joint limits (clamped every
+iteration), restarts from several seeds, and prefers solutions near a rest posture.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+def _rpy(r: float, p: float, y: float) -> np.ndarray:
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+
+
+@dataclass(kw_only=True, frozen=True)
+class Joint:
+    name: str
+    type: str  # revolute | continuous | prismatic | fixed
+    origin: np.ndarray  # 4x4 parent -> joint frame at q = 0
+    axis: np.ndarray
+    lower: float
+    upper: float
+
+
+@dataclass(kw_only=True)
+class Chain:
+    """The joints from ``root`` to ``tip``; ``active`` are the ones IK may move."""
+
+    joints: list[Joint]
+    active: list[str]
+    tip_offset: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+    @classmethod
+    def from_urdf(cls, path: str | Path, root: str, tip: str, active: list[str]) -> Chain:
+        tree = ET.parse(str(path)).getroot()
+        by_child: dict[str, ET.Element] = {
+            j.find("child").get("link"): j for j in tree.iter("joint")
+        }
+        joints: list[Joint] = []
+        link = tip
+        while link != root:
+            if link not in by_child:
+                raise ValueError(
+                    f"{path}: no joint chain from {root!r} to {tip!r} (stuck at {link!r})"
+                )
+            j = by_child[link]
+            o = j.find("origin")
+            xyz = np.array(
+                [float(v) for v in (o.get("xyz", "0 0 0") if o is not None else "0 0 0").split()]
+            )
+            rpy = np.array(
+                [float(v) for v in (o.get("rpy", "0 0 0") if o is not None else "0 0 0").split()]
+            )
+            origin = np.eye(4)
+            origin[:3, :3], origin[:3, 3] = _rpy(*rpy), xyz
+            ax = j.find("axis")
+            axis = np.array(
+                [float(v) for v in (ax.get("xyz") if ax is not None else "1 0 0").split()]
+            )
+            lim = j.find("limit")
+            jt = j.get("type")
+            lower, upper = -np.inf, np.inf
+            if jt in ("revolute", "prismatic") and lim is not None:
+                lower, upper = float(lim.get("lower", "-inf")), float(lim.get("upper", "inf"))
+            joints.append(
+                Joint(
+                    name=j.get("name"),
+                    type=jt,
+                    origin=origin,
+                    axis=axis / (np.linalg.norm(axis) or 1),
+                    lower=lower,
+                    upper=upper,
+                )
+            )
+            link = j.find("parent").get("link")
+        joints.reverse()
+        names = [j.name for j in joints]
+        missing = [a for a in active if a not in names]
+        if missing:
+            raise ValueError(f"active joints {missing} are not on the chain {root} -> {tip}")
+        return cls(joints=joints, active=list(active))
+
+    @property
+    def movable(self) -> list[Joint]:
+        return [j for j in self.joints if j.type != "fixed"]
+
+    @property
+    def movable_names(self) -> list[str]:
+        return [j.name for j in self.movable]
+
+    def limits(self, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+        by = {j.name: j for j in self.joints}
+        return np.array([by[n].lower for n in names]), np.array([by[n].upper for n in names])
+
+    def fk(
+        self, q: dict[str, float]
+    ) -> tuple[np.ndarray, dict[str, tuple[np.ndarray, np.ndarray]]]:
+        """Tip pose (4x4) and, per movable joint, its world axis and origin (for Jacobians)."""
+        t = np.eye(4)
+        frames: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        for j in self.joints:
+            t = t @ j.origin
+            if j.type == "fixed":
+                continue
+            axis_w = t[:3, :3] @ j.axis
+            frames[j.name] = (axis_w, t[:3, 3].copy())
+            m = np.eye(4)
+            v = q.get(j.name, 0.0)
+            if j.type == "prismatic":
+                m[:3, 3] = j.axis * v
+            else:
+                m[:3, :3] = _axis_angle(j.axis, v)
+            t = t @ m
+        return t @ self.tip_offset, frames
+
+    def jacobian(self, q: dict[str, float], names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+        tip, frames = self.fk(q)
+        p = tip[:3, 3]
+        jac = np.zeros((6, len(names)))
+        by = {j.name: j for j in self.joints}
+        for c, n in enumerate(names):
+            axis, origin = frames[n]
+            if by[n].type == "prismatic":
+                jac[:3, c] = axis
+            else:
+                jac[:3, c] = np.cross(axis, p - origin)
+                jac[3:, c] = axis
+        return tip, jac
+
+
+def pose_error(current: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """6-vector: position error and rotation error (axis * angle) in the world frame."""
+    dp = target[:3, 3] - current[:3, 3]
+    r = target[:3, :3] @ current[:3, :3].T
+    angle = np.arccos(np.clip((np.trace(r) - 1) / 2, -1.0, 1.0))
+    if angle < 1e-9:
+        return np.r_[dp, 0.0, 0.0, 0.0]
+    w = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    if np.sin(angle) < 1e-6:  # angle ~ pi: axis from the symmetric part
+        axis = np.sqrt(np.clip((np.diag(r) + 1) / 2, 0, None))
+        axis *= np.sign(w + 1e-12)
+    else:
+        axis = w / (2 * np.sin(angle))
+    return np.r_[dp, axis * angle]
+
+
+@dataclass(kw_only=True)
+class IKResult:
+    ok: bool
+    q: dict[str, float]
+    position_error_m: float
+    rotation_error_rad: float
+    iterations: int
+
+
+@dataclass(kw_only=True)
+class IKConfig:
+    max_iterations: int = 300
+    damping: float = 0.05
+    position_tol_m: float = 0.002
+    rotation_tol_rad: float = 0.01
+    max_step_rad: float = 0.2
+    seeds: int = 8
+    rest_weight: float = 0.02  # null-space pull toward the rest posture
+
+    def __post_init__(self) -> None:
+        if self.max_iterations < 1 or self.seeds < 1:
+            raise ValueError("max_iterations and seeds must be >= 1")
+        if self.damping <= 0 or self.position_tol_m <= 0 or self.rotation_tol_rad <= 0:
+            raise ValueError("damping and tolerances must be > 0")
+
+
+def solve_ik(
+    chain: Chain,
+    target: np.ndarray,
+    q_now: dict[str, float],
+    rest: dict[str, float] | None = None,
+    config: IKConfig | None = None,
+    rng: np.random.Generator | None = None,
+) -> IKResult:
+    """Move ``chain.active`` so the tip reaches ``target`` (4x4, chain-root frame).
+
+    Seeds: the current posture, the rest posture, then random ones within limits; the
+    converged solution nearest ``q_now`` wins (so consecutive waypoints do not flip).
+    """
+    cfg = config or IKConfig()
+    rng = rng or np.random.default_rng(0)
+    names = chain.active
+    lo, hi = chain.limits(names)
+    lo_f, hi_f = np.where(np.isfinite(lo), lo, -np.pi), np.where(np.isfinite(hi), hi, np.pi)
+    rest = rest or {}
+    rest_v = np.array([rest.get(n, q_now.get(n, 0.0)) for n in names])
+    seeds = [np.array([q_now.get(n, 0.0) for n in names]), rest_v]
+    seeds += [rng.uniform(lo_f, hi_f) for _ in range(max(0, cfg.seeds - 2))]
+    best: IKResult | None = None
+    for seed in seeds:
+        res = _dls(chain, target, q_now, names, np.clip(seed, lo, hi), lo, hi, rest_v, cfg)
+        if res.ok:
+            dist = sum((res.q[n] - q_now.get(n, 0.0)) ** 2 for n in names)
+            if (
+                best is None
+                or not best.ok
+                or dist < sum((best.q[n] - q_now.get(n, 0.0)) ** 2 for n in names)
+            ):
+                best = res
+            if dist < 0.5:  # close enough to the current posture: no need to try more seeds
+                break
+        elif best is None or (not best.ok and res.position_error_m < best.position_error_m):
+            best = res
+    assert best is not None
+    return best
+
+
+def _dls(chain, target, q_fixed, names, q0, lo, hi, rest_v, cfg: IKConfig) -> IKResult:
+    q = dict(q_fixed)
+    v = q0.copy()
+    err = np.zeros(6)
+    for it in range(1, cfg.max_iterations + 1):
+        q.update(zip(names, v, strict=True))
+        tip, jac = chain.jacobian(q, names)
+        err = pose_error(tip, target)
+        if (
+            np.linalg.norm(err[:3]) < cfg.position_tol_m
+            and np.linalg.norm(err[3:]) < cfg.rotation_tol_rad
+        ):
+            return IKResult(
+                ok=True,
+                q={n: float(x) for n, x in zip(names, v, strict=True)},
+                position_error_m=float(np.linalg.norm(err[:3])),
+                rotation_error_rad=float(np.linalg.norm(err[3:])),
+                iterations=it,
+            )
+        jjt = jac @ jac.T + cfg.damping**2 * np.eye(6)
+        j_pinv = jac.T @ np.linalg.solve(jjt, np.eye(6))
+        dq = j_pinv @ err + (np.eye(len(v)) - j_pinv @ jac) @ (cfg.rest_weight * (rest_v - v))
+        step = np.max(np.abs(dq))
+        if step > cfg.max_step_rad:
+            dq *= cfg.max_step_rad / step
+        v = np.clip(v + dq, lo, hi)
+    return IKResult(
+        ok=False,
+        q={n: float(x) for n, x in zip(names, v, strict=True)},
+        position_error_m=float(np.linalg.norm(err[:3])),
+        rotation_error_rad=float(np.linalg.norm(err[3:])),
+        iterations=cfg.max_iterations,
+    )

@@ -1,0 +1,39 @@
+"""Requests and replies of the arm-control service (``keys.arm_skill(...)``)."""
+
+from __future__ import annotations
+
+from services.bus.codec import Message, NDArray, register
+
+
+@register
+class PoseGoal(Message):
+    """Move the gripper TCP (``gripper_link``) to a world pose, as one joint-space segment."""
+
+    tcp_to_world: NDArray  # float64 [4, 4]
+    duration_s: float = 2.0
+    torso_m: float | None = None  # fix the torso lift here for the solve (None: keep it)
+
+    def __post_init__(self) -> None:
+        if self.tcp_to_world.shape != (4, 4) or self.tcp_to_world.dtype != "float64":
+            raise ValueError("tcp_to_world must be float64 [4, 4]")
+        if not (0.0 < self.duration_s <= 30.0):
+            raise ValueError(f"duration_s must be in (0, 30], got {self.duration_s}")
+
+
+@register
+class GripperCommand(Message):
+    opening_m: float  # finger gap to reach (0 = close on whatever is between the fingers)
+    duration_s: float = 0.8
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.opening_m <= 0.3):
+            raise ValueError(f"opening_m must be in [0, 0.3], got {self.opening_m}")
+
+
+@register
+class ArmReply(Message):
+    ok: bool
+    reason: str = ""
+    position_error_m: float = 0.0  # TCP error after the move (from joint states and the URDF)
+    opening_m: float = 0.0  # finger gap after the move
+    holding: bool = False  # the fingers stopped on something (gap > the empty-closed gap)

@@ -1,0 +1,87 @@
+"""What the arm service knows about a robot: URDF, joint groups, TCP, gripper geometry.
+
+No simulator here: the URDF comes from the robot-model package (mani-skill ships Fetch's).
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+from dataclasses import dataclass, field
+
+
+@dataclass(kw_only=True, frozen=True)
+class RobotModel:
+    package: str
+    urdf: str
+    root_link: str
+    tcp_link: str
+    arm_joints: tuple[str, ...]  # what IK moves (the torso is set per task, not solved)
+    torso_joint: str
+    finger_joints: tuple[str, ...]
+    finger_offset_m: float  # gap contributed per finger at joint = 0 (pad face to TCP plane)
+    ready_pose: dict[str, float] = field(default_factory=dict)  # IK's preferred posture
+    # Semi-static path template out of the tucked (stowed) posture: joint-space waypoints
+    # checked in the sim to clear the base and torso (no contacts on the way).
+    untuck_path: tuple[dict[str, float], ...] = ()
+    tucked_pan_rad: float = 0.8  # shoulder pan beyond this: the arm is folded at the side
+
+    def is_tucked(self, q: dict[str, float]) -> bool:
+        return abs(q.get(self.arm_joints[0], 0.0)) > self.tucked_pan_rad
+
+    def urdf_path(self) -> str:
+        path = importlib.resources.files(self.package) / self.urdf
+        if not path.is_file():
+            raise FileNotFoundError(f"robot model not found: {path}")
+        return str(path)
+
+    def opening(self, q: dict[str, float]) -> float:
+        """Gap between the finger pads (m)."""
+        return sum(q[n] + self.finger_offset_m for n in self.finger_joints)
+
+    @property
+    def empty_closed_m(self) -> float:
+        return max(0.0, len(self.finger_joints) * self.finger_offset_m)
+
+    def finger_targets(self, opening_m: float) -> dict[str, float]:
+        per = max(0.0, opening_m / len(self.finger_joints) - self.finger_offset_m)
+        return {n: per for n in self.finger_joints}
+
+
+FETCH = RobotModel(
+    package="mani_skill",
+    urdf="assets/robots/fetch/fetch.urdf",
+    root_link="root",
+    tcp_link="gripper_link",
+    arm_joints=(
+        "shoulder_pan_joint",
+        "shoulder_lift_joint",
+        "upperarm_roll_joint",
+        "elbow_flex_joint",
+        "forearm_roll_joint",
+        "wrist_flex_joint",
+        "wrist_roll_joint",
+    ),
+    torso_joint="torso_lift_joint",
+    finger_joints=("r_gripper_finger_joint", "l_gripper_finger_joint"),
+    # At joint 0 each pad's inner face lies 0.3 mm past the TCP plane (finger mesh, URDF
+    # origin +-15.4 mm): the gap is the sum of the two joints minus 0.6 mm.
+    finger_offset_m=-0.0003,
+    ready_pose={
+        "shoulder_pan_joint": 0.0,
+        "shoulder_lift_joint": 0.4,
+        "upperarm_roll_joint": 0.0,
+        "elbow_flex_joint": 0.8,
+        "forearm_roll_joint": 0.0,
+        "wrist_flex_joint": 0.9,
+        "wrist_roll_joint": 0.0,
+    },
+    untuck_path=(
+        {"shoulder_lift_joint": -0.6, "elbow_flex_joint": 1.72, "wrist_flex_joint": 1.66},
+        {
+            "shoulder_pan_joint": 0.0,
+            "upperarm_roll_joint": 0.0,
+            "forearm_roll_joint": 0.0,
+            "wrist_roll_joint": 0.0,
+        },
+    ),
+)

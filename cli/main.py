@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import typer
 
-from cli import bench, bus, pack_bench, scene, sim, status, up
+from bench.perception import bench_perception
+from bench.posture import posture as bench_posture
+from cli import bench, bus, experiment, pack_bench, perceive, prompts, scene, sim, status, tray, up
 
 app = typer.Typer(
     name="stowbot",
@@ -34,7 +36,15 @@ def main(
 app.add_typer(scene.app, name="scene", help="List, inspect and render scenes.")
 app.add_typer(sim.app, name="sim", help="Pause, step, resume or reset the running sim host.")
 app.add_typer(bus.app, name="bus", help="Look at the bus.")
+app.add_typer(
+    prompts.app, name="prompts", help="CLIP prompt pairs per object category (human in the loop)."
+)
+app.add_typer(tray.app, name="tray", help="Tray sizes (layouts/trays.yaml).")
+app.add_typer(perceive.app, name="perceive", help="Run tidy-up perception on a rendered scene.")
+app.add_typer(experiment.app, name="experiment", help="Rerun the papers' experiments.")
 bench.app.command("packing")(pack_bench.bench_packing)
+bench.app.command("posture")(bench_posture)
+bench.app.command("perception")(bench_perception)
 app.add_typer(bench.app, name="bench", help="Benchmarks that print figures.")
 app.command("status")(status.status)
 app.command("up")(up.up)

@@ -81,6 +81,7 @@ def _processes(
         proc("sim", "services.sim", *sim_args),
         proc("packing", "services.packing", "--connect", endpoint),
         proc("arm", "services.arm", "--connect", endpoint),
+        proc("posture", "services.posture", "--connect", endpoint),
     ]
 
 

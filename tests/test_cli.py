@@ -85,7 +85,7 @@ def _stowbot(*args: str, **kw) -> subprocess.CompletedProcess:
     )
 
 
-EXPECTED = ("router", "sim", "camera-head", "lidar-base", "packing", "arm")
+EXPECTED = ("router", "sim", "camera-head", "lidar-base", "packing", "arm", "posture")
 
 
 @pytest.mark.render
@@ -126,5 +126,5 @@ def test_up_runs_processes_that_status_sees(tmp_path) -> None:
         up.send_signal(2)  # Ctrl-C
         out, _ = up.communicate(timeout=90)
     assert up.returncode == 0, out
-    for name in ("router", "sim", "packing", "arm"):
+    for name in ("router", "sim", "packing", "arm", "posture"):
         assert f"{name}: exit code 0" in out

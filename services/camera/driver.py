@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import sapien
 
-from services.sim.geometry import look_at, matrix_to_quat_wxyz, rpy_to_matrix
+from services.common.geometry import look_at, matrix_to_quat_wxyz, rpy_to_matrix
 from services.sim.spec import CameraSpec
 from services.sim.world import World
 

@@ -104,19 +104,25 @@ def _dotted(path: tuple) -> str:
 
 
 def convert_typed(data: Any, type_: type[T], name: str, lines: dict[tuple, int]) -> T:
+    """msgspec.convert with errors located in the file: msgspec's own path, extended by the
+    path of a :class:`FieldProblem` raised in a Struct's ``__post_init__``."""
     try:
         return msgspec.convert(data, type_, strict=False)
     except msgspec.ValidationError as exc:
         msg = str(exc)
         m = re.search(r" - at `(key|\$[^`]*)`(?: in `(\$[^`]*)`)?$", msg)
+        path: tuple = ()
+        problem = msg
         if m:
             path = _split_msgspec_path(m.group(2) or m.group(1))
             problem = msg[: m.start()] + (" (a key)" if m.group(2) else "")
             unknown = re.match(r"Object contains unknown field `([^`]+)`", problem)
             if unknown:
                 path = (*path, unknown.group(1))
-            raise ConfigError(name, _line_for(lines, path), _dotted(path) or None, problem) from exc
-        raise ConfigError(name, _line_for(lines, ()), None, msg) from exc
+        if isinstance(exc.__cause__, FieldProblem):
+            path = (*path, *exc.__cause__.path)
+            problem = str(exc.__cause__)
+        raise ConfigError(name, _line_for(lines, path), _dotted(path) or None, problem) from exc
 
 
 def load_typed(path: Path | str, type_: type[T], check: Callable[[T], None] | None = None) -> T:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import sapien
 
-from services.sim.geometry import matrix_to_quat_wxyz, quat_wxyz_to_matrix, rpy_to_matrix
+from services.common.geometry import matrix_to_quat_wxyz, quat_wxyz_to_matrix, rpy_to_matrix
 from services.sim.spec import LidarSpec
 from services.sim.world import World
 

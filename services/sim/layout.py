@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.sim.geometry import rot_x, rot_y, rot_z, rpy_to_matrix
+from services.common.geometry import rot_x, rot_y, rot_z, rpy_to_matrix
 from services.sim.spec import Category, ObjectModel, Part, Posture, Scene, Shape
 
 NON_DEFAULT_CHOICES = {
@@ -87,8 +87,7 @@ def sample_layout(
             random_posture, size=min(scene.non_default_count, len(random_posture)), replace=False
         ).tolist()
     )
-    placed: list[PlacedObject] = []
-    taken: list[tuple[float, float, float]] = []  # x, y, radius of objects on the search floor
+    decided = []  # (spec, model, posture, rotation, support, base_z, xy or None)
     for i, spec in enumerate(scene.objects):
         model = catalog[spec.type]
         if spec.posture is not None:
@@ -108,15 +107,16 @@ def sample_layout(
         yaw = s_yaw + (
             np.deg2rad(spec.pose.yaw_deg) if spec.pose else float(rng.uniform(-np.pi, np.pi))
         )
-        rotation = posture_rotation(posture, yaw)
+        xy = None
         if spec.pose is not None:
             xy = np.array([cx, cy]) + rot_z(s_yaw)[:2, :2] @ np.array(
                 [spec.pose.x_m, spec.pose.y_m]
             )
-        else:
-            xy = _free_spot(scene, model, rotation, taken, rng)
-        radius = footprint_radius_m(model, rotation)
-        taken.append((float(xy[0]), float(xy[1]), radius))
+        decided.append((spec, model, posture, posture_rotation(posture, yaw), support, base_z, xy))
+    spots = _random_spots(scene, decided, rng)
+    placed = []
+    for i, (spec, model, posture, rotation, support, base_z, xy) in enumerate(decided):
+        xy = spots[i] if xy is None else xy
         z = base_z + rest_height_m(model, rotation) + 0.002
         placed.append(
             PlacedObject(
@@ -133,7 +133,42 @@ def sample_layout(
     return placed
 
 
-def _free_spot(scene, model, rotation, taken, rng, tries: int = 500) -> np.ndarray:
+class _NoSpot(ValueError):
+    pass
+
+
+def _random_spots(
+    scene: Scene, decided: list, rng: np.random.Generator, attempts: int = 100
+) -> dict:
+    """Spots in the search area for the objects without a pose, ``min_separation_m`` apart
+    (from each other and from posed objects on the floor). Placing one by one can paint
+    itself into a corner, so a failed layout is drawn again, up to ``attempts`` times."""
+    fixed = [
+        (float(xy[0]), float(xy[1]), footprint_radius_m(model, rot))
+        for _, model, _, rot, support, _, xy in decided
+        if xy is not None and support == "floor"
+    ]
+    todo = [i for i, d in enumerate(decided) if d[6] is None]
+    for _ in range(attempts):
+        taken, spots = list(fixed), {}
+        try:
+            for i in todo:
+                model, rot = decided[i][1], decided[i][3]
+                xy = _free_spot(scene, model, rot, taken, rng)
+                taken.append((float(xy[0]), float(xy[1]), footprint_radius_m(model, rot)))
+                spots[i] = xy
+        except _NoSpot:
+            continue
+        return spots
+    area = scene.search_area
+    raise ValueError(
+        f"could not place {len(todo)} objects {area.min_separation_m} m apart in a "
+        f"{area.size_m[0]} x {area.size_m[1]} m search area in {attempts} layouts; enlarge it "
+        "or lower min_separation_m"
+    )
+
+
+def _free_spot(scene, model, rotation, taken, rng, tries: int = 200) -> np.ndarray:
     area = scene.search_area
     assert area is not None
     radius = footprint_radius_m(model, rotation)
@@ -149,7 +184,4 @@ def _free_spot(scene, model, rotation, taken, rng, tries: int = 500) -> np.ndarr
             for x, y, r in taken
         ):
             return xy
-    raise ValueError(
-        f"could not place {len(taken) + 1} objects {area.min_separation_m} m apart in a "
-        f"{area.size_m[0]} x {area.size_m[1]} m search area; enlarge it or lower min_separation_m"
-    )
+    raise _NoSpot()

@@ -1,4 +1,4 @@
-"""Small rigid-transform helpers shared by the sim host and its sensor drivers (numpy only)."""
+"""Small rigid-transform helpers (numpy only), shared by the sim host, drivers and services."""
 
 from __future__ import annotations
 

@@ -1,0 +1,1 @@
+"""Ground-truth scoring of a run (the only package that reads simulator ground truth)."""

@@ -1,0 +1,119 @@
+"""Objects in the search area from one RGB-D frame: per-object points, image masks and boxes.
+
+The frame is back-projected to world points; the support plane (the floor, or a table top —
+whatever plane most pixels see) is fitted by RANSAC; what stands above it is an object.
+Instances come from an :class:`InstanceSegmenter`: the default, :class:`GeometricSegmenter`,
+clusters the points above the plane with scikit-learn's DBSCAN and works offline. A learned
+segmenter (SAM / NanoSAM, YOLACT) plugs in by returning one image mask per instance; its masks
+are still cut to the pixels above the support plane, so a mask that spills onto the floor
+does not widen the object.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from sklearn.cluster import DBSCAN
+
+from services.perception.config import DetectionConfig
+from services.perception.pointcloud import WORLD_UP, Plane, RGBDLike, fit_plane, world_points
+
+
+class InstanceSegmenter(Protocol):
+    def segment(self, frame: RGBDLike) -> list[np.ndarray]:
+        """One bool [H, W] image mask per object instance in the frame."""
+        ...
+
+
+@dataclass(kw_only=True)
+class DetectedObject:
+    image_mask: np.ndarray  # bool [H, W]: the object's pixels above the support plane
+    box_px: tuple[int, int, int, int]  # column_min, row_min, column_max, row_max (inclusive)
+    points_world: np.ndarray  # [N, 3]
+    height_m: float  # highest point above the support plane
+
+    @property
+    def centroid_m(self) -> np.ndarray:
+        return self.points_world.mean(axis=0)
+
+
+@dataclass(kw_only=True)
+class Detections:
+    objects: list[DetectedObject]
+    support: Plane
+
+
+def support_plane(points: np.ndarray, valid: np.ndarray, config: DetectionConfig) -> Plane:
+    return fit_plane(points[valid], config.plane, up=WORLD_UP)
+
+
+def cluster_masks(
+    points: np.ndarray, valid: np.ndarray, plane: Plane, config: DetectionConfig
+) -> list[np.ndarray]:
+    """Image masks of the DBSCAN clusters of the points above ``plane``, left to right."""
+    above = valid & (plane.height_m(points) > config.min_height_m)
+    rows, cols = np.nonzero(above)
+    if len(rows) < config.min_object_points:
+        return []
+    labels = DBSCAN(eps=config.cluster_eps_m, min_samples=config.cluster_min_samples).fit_predict(
+        points[rows, cols]
+    )
+    masks = []
+    for label in np.unique(labels[labels >= 0]):
+        sel = labels == label
+        if sel.sum() < config.min_object_points:
+            continue
+        mask = np.zeros(valid.shape, bool)
+        mask[rows[sel], cols[sel]] = True
+        masks.append((float(cols[sel].mean()), mask))
+    return [m for _, m in sorted(masks, key=lambda cm: cm[0])]
+
+
+@dataclass(kw_only=True)
+class GeometricSegmenter:
+    """Instances = DBSCAN clusters of the points above the frame's dominant plane."""
+
+    config: DetectionConfig = field(default_factory=DetectionConfig)
+
+    def segment(self, frame: RGBDLike) -> list[np.ndarray]:
+        points, valid = world_points(frame)
+        return cluster_masks(points, valid, support_plane(points, valid, self.config), self.config)
+
+
+def _box(mask: np.ndarray) -> tuple[int, int, int, int]:
+    rows, cols = np.nonzero(mask)
+    return int(cols.min()), int(rows.min()), int(cols.max()), int(rows.max())
+
+
+def detect_objects(
+    frame: RGBDLike,
+    *,
+    segmenter: InstanceSegmenter | None = None,
+    config: DetectionConfig | None = None,
+) -> Detections:
+    """Objects standing on the frame's support plane, each with its points, mask and box."""
+    config = config or DetectionConfig()
+    points, valid = world_points(frame)
+    plane = support_plane(points, valid, config)
+    if segmenter is None:
+        instance_masks = cluster_masks(points, valid, plane, config)
+    else:
+        instance_masks = segmenter.segment(frame)
+    above = valid & (plane.height_m(points) > config.min_height_m)
+    objects = []
+    for instance in instance_masks:
+        mask = instance & above
+        if mask.sum() < config.min_object_points:
+            continue
+        pts = points[mask]
+        objects.append(
+            DetectedObject(
+                image_mask=mask,
+                box_px=_box(mask),
+                points_world=pts,
+                height_m=float(plane.height_m(pts).max()),
+            )
+        )
+    return Detections(objects=objects, support=plane)

@@ -1,0 +1,46 @@
+"""Architecture guards: perception, planning and control work from bus data, never the sim."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+# Only the sim host and the sensor drivers it runs read the SAPIEN scene; the evaluator reads
+# ground truth to score runs. Everything else sees the bus only.
+MAY_IMPORT_SAPIEN = {"sim", "camera", "lidar", "evaluator"}
+BUS_ONLY = sorted(
+    p
+    for p in (ROOT / "services").iterdir()
+    if p.is_dir() and p.name not in MAY_IMPORT_SAPIEN | {"__pycache__"}
+)
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+    return names
+
+
+@pytest.mark.parametrize("package", BUS_ONLY, ids=lambda p: p.name)
+def test_service_does_not_touch_the_simulator(package: Path) -> None:
+    for path in package.rglob("*.py"):
+        bad = {
+            n
+            for n in _imports(path)
+            if n == "sapien"
+            or n.startswith("sapien.")
+            or n.startswith(
+                ("services.sim", "services.camera", "services.lidar", "services.evaluator")
+            )
+        }
+        # The scene *schema* (object catalog, categories) is configuration, not ground truth.
+        bad.discard("services.sim.spec")
+        assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"

@@ -6,7 +6,20 @@ import typer
 
 from bench.perception import bench_perception
 from bench.posture import posture as bench_posture
-from cli import bench, bus, experiment, pack_bench, perceive, prompts, scene, sim, status, tray, up
+from cli import (
+    bench,
+    bus,
+    experiment,
+    pack,
+    pack_bench,
+    perceive,
+    prompts,
+    scene,
+    sim,
+    status,
+    tray,
+    up,
+)
 
 app = typer.Typer(
     name="stowbot",
@@ -49,3 +62,4 @@ app.add_typer(bench.app, name="bench", help="Benchmarks that print figures.")
 app.command("status")(status.status)
 app.command("up")(up.up)
 app.command("demo")(up.demo)
+app.command("pack")(pack.pack)

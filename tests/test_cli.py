@@ -128,3 +128,15 @@ def test_up_runs_processes_that_status_sees(tmp_path) -> None:
     assert up.returncode == 0, out
     for name in ("router", "sim", "packing", "arm", "posture"):
         assert f"{name}: exit code 0" in out
+
+
+@pytest.mark.render
+def test_pack_plans_a_detected_object_onto_the_perceived_tray(tmp_path) -> None:
+    out = tmp_path / "plan.png"
+    result = runner.invoke(
+        app, ["pack", "--width", "320", "--object", "1", "--out", str(out)], terminal_width=200
+    )
+    assert result.exit_code == 0, result.output
+    assert "tray frame" in result.stdout and "world" in result.stdout
+    image = cv2.imread(str(out))
+    assert image is not None and image.shape[1] > image.shape[0]

@@ -79,6 +79,7 @@ def _processes(
     return [
         proc("router", "services.router", "--listen", endpoint),
         proc("sim", "services.sim", *sim_args),
+        proc("perception", "services.perception", "--connect", endpoint),
         proc("packing", "services.packing", "--connect", endpoint),
         proc("arm", "services.arm", "--connect", endpoint),
         proc("posture", "services.posture", "--connect", endpoint),

@@ -85,7 +85,8 @@ def _stowbot(*args: str, **kw) -> subprocess.CompletedProcess:
     )
 
 
-EXPECTED = ("router", "sim", "camera-head", "lidar-base", "packing", "arm", "posture")
+PROCESSES = ("router", "sim", "perception", "packing", "arm", "posture")
+EXPECTED = (*PROCESSES, "camera-head", "lidar-base")  # the sim host runs the sensor services
 
 
 @pytest.mark.render
@@ -126,7 +127,7 @@ def test_up_runs_processes_that_status_sees(tmp_path) -> None:
         up.send_signal(2)  # Ctrl-C
         out, _ = up.communicate(timeout=90)
     assert up.returncode == 0, out
-    for name in ("router", "sim", "packing", "arm", "posture"):
+    for name in PROCESSES:
         assert f"{name}: exit code 0" in out
 
 

@@ -175,3 +175,28 @@ def _encode(msg) -> bytes:
     from services.bus.codec import encode
 
     return encode(msg)
+
+
+def test_commands_are_reported_done_when_over_or_replaced(host) -> None:
+    _, session = host
+    states = Latest(session, keys.joint_state(), JointState)
+    head = JointTargets(names=["head_pan_joint"], positions=[0.3], duration_s=1.0, command_id=11)
+    session.put(keys.joint_targets(), _encode(head))
+    start = states.wait().header.stamp_s
+    replaced = JointTargets(
+        names=["head_pan_joint"], positions=[-0.1], duration_s=0.5, command_id=12
+    )
+    session.put(keys.joint_targets(), _encode(replaced))
+    base = BaseGoal(x_m=0.1, y_m=0.0, yaw_rad=0.0, max_speed_m_s=1.0, command_id=13)
+    session.put(keys.base_goal(), _encode(base))
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        last = states.msgs[-1]
+        if {11, 12, 13} <= set(last.done_ids):
+            break
+        time.sleep(0.05)
+    assert {11, 12, 13} <= set(last.done_ids)
+    # The replaced command ends early; the one that replaced it ran its 0.5 s (sim time).
+    assert last.header.stamp_s - start >= 0.5
+    pan = last.positions[last.names.index("head_pan_joint")]
+    assert pan == pytest.approx(-0.1, abs=0.05)

@@ -22,7 +22,7 @@ from services.arm.kinematics import Chain, IKConfig, solve_ik
 from services.arm.messages import ArmReply, GripperCommand, PoseGoal
 from services.arm.robot_model import FETCH, RobotModel
 from services.bus import keys
-from services.bus.messages import Ack, JointState, JointTargets
+from services.bus.messages import Ack, JointState, JointTargets, next_command_id
 from services.bus.rpc import QueuedServer, RpcError
 from services.bus.service import Service
 
@@ -88,34 +88,33 @@ class ArmService(Service):
                 )
             return dict(zip(self._state.names, self._state.positions, strict=True))
 
-    def _send(self, targets: dict[str, float], duration_s: float) -> None:
+    def _send(self, targets: dict[str, float], duration_s: float) -> int:
+        command_id = next_command_id()
         self.publish(
             keys.joint_targets(self.robot),
             JointTargets(
                 names=list(targets),
                 positions=[float(v) for v in targets.values()],
                 duration_s=duration_s,
+                command_id=command_id,
             ),
         )
-
-    def _sim_time(self) -> float:
-        self.joints()
-        assert self._state is not None
-        return self._state.header.stamp_s
+        return command_id
 
     def _wait_settled(
-        self, targets: dict[str, float], until_sim_s: float, timeout_s: float, tol: float
+        self, targets: dict[str, float], command_id: int, timeout_s: float, tol: float
     ) -> dict[str, float]:
-        """After sim time ``until_sim_s`` (the trajectory's end), wait until the named joints
-        are within ``tol`` of their targets or stop moving (blocked by contact, at a limit)."""
+        """Once the sim host reports the trajectory ``command_id`` done, wait until the named
+        joints are within ``tol`` of their targets or stop moving (blocked by contact, at a
+        limit)."""
         deadline = time.monotonic() + timeout_s
         with self._state_event:
             if not self._state_event.wait_for(
-                lambda: self._state is not None and self._state.header.stamp_s >= until_sim_s,
+                lambda: self._state is not None and command_id in self._state.done_ids,
                 timeout_s,
             ):
                 raise RpcError(
-                    "timeout", f"sim time did not reach {until_sim_s:.2f} s within {timeout_s} s"
+                    "timeout", f"the sim host did not finish joint command within {timeout_s} s"
                 )
         last, still_since = None, None
         while True:
@@ -139,10 +138,9 @@ class ArmService(Service):
                 self._state_event.wait(0.1)
 
     def _move_joints(self, targets: dict[str, float], duration_s: float) -> dict[str, float]:
-        end = self._sim_time() + duration_s
-        self._send(targets, duration_s)
+        command_id = self._send(targets, duration_s)
         return self._wait_settled(
-            targets, end, timeout_s=30.0 + 10 * duration_s, tol=self.settle_tol
+            targets, command_id, timeout_s=30.0 + 10 * duration_s, tol=self.settle_tol
         )
 
     # --- skills ----------------------------------------------------------------------------
@@ -184,9 +182,8 @@ class ArmService(Service):
 
     def gripper(self, cmd: GripperCommand) -> ArmReply:
         targets = self.model.finger_targets(cmd.opening_m)
-        end = self._sim_time() + cmd.duration_s
-        self._send(targets, cmd.duration_s)
-        q = self._wait_settled(targets, end, timeout_s=30.0 + 10 * cmd.duration_s, tol=0.002)
+        command_id = self._send(targets, cmd.duration_s)
+        q = self._wait_settled(targets, command_id, timeout_s=30.0 + 10 * cmd.duration_s, tol=0.002)
         opening = self.model.opening(q)
         holding = cmd.opening_m < opening - 0.004 and opening > self.model.empty_closed_m + 0.004
         return ArmReply(ok=True, opening_m=opening, holding=holding)

@@ -7,6 +7,8 @@ Conventions: SI units with the unit in the name; poses are 4x4 float64 homogeneo
 from __future__ import annotations
 
 import enum
+import itertools
+import random
 
 import msgspec
 
@@ -67,6 +69,18 @@ class JointState(Message):
     names: list[str]
     positions: list[float]
     velocities: list[float]
+    # Ids of the most recent commands (JointTargets / BaseGoal ``command_id``) the sim host has
+    # finished executing (trajectory ended, base goal reached, or replaced by a newer command):
+    # a waiter knows its command was applied and is over, whatever the bus latency was.
+    done_ids: list[int] = []
+
+
+_command_ids = itertools.count(random.SystemRandom().getrandbits(48) + 1)
+
+
+def next_command_id() -> int:
+    """A command id unique across this bus's processes (random start, then counting)."""
+    return next(_command_ids)
 
 
 @register
@@ -76,6 +90,7 @@ class JointTargets(Message):
     names: list[str]
     positions: list[float]
     duration_s: float = 0.0
+    command_id: int = 0  # nonzero: reported in JointState.done_ids once executed
 
     def __post_init__(self) -> None:
         if len(self.names) != len(self.positions):
@@ -92,6 +107,7 @@ class BaseGoal(Message):
     y_m: float
     yaw_rad: float
     max_speed_m_s: float = 0.5
+    command_id: int = 0  # nonzero: reported in JointState.done_ids once the goal is reached
 
     def __post_init__(self) -> None:
         if not (0 < self.max_speed_m_s <= 2.0):

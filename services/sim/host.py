@@ -172,9 +172,11 @@ class SimHost(Service):
             return
         try:
             if isinstance(msg, JointTargets):
-                robot.command(msg.names, msg.positions, self._sim_time_s, msg.duration_s)
+                robot.command(
+                    msg.names, msg.positions, self._sim_time_s, msg.duration_s, msg.command_id
+                )
             else:
-                robot.drive_base(msg.x_m, msg.y_m, msg.yaw_rad, msg.max_speed_m_s)
+                robot.drive_base(msg.x_m, msg.y_m, msg.yaw_rad, msg.max_speed_m_s, msg.command_id)
         except KeyError as exc:
             log.warning("dropped %s: %s", type(msg).__name__, exc)
 
@@ -214,6 +216,7 @@ class SimHost(Service):
                     names=robot.joint_names,
                     positions=robot.qpos().tolist(),
                     velocities=robot.qvel().tolist(),
+                    done_ids=list(robot.done_ids),
                 ),
             )
 

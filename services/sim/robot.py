@@ -10,6 +10,7 @@ the HSR opens ~135 mm) can be held; this is the only change to the upstream mode
 from __future__ import annotations
 
 import importlib.resources
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -84,6 +85,7 @@ class BaseMotion:
     goal: np.ndarray  # x, y, yaw
     max_speed_m_s: float
     max_yaw_rate_rad_s: float = 1.0
+    command_id: int = 0
 
 
 @dataclass(kw_only=True)
@@ -95,6 +97,7 @@ class Trajectory:
     goal: np.ndarray
     t0_s: float
     duration_s: float
+    command_id: int = 0
 
     def at(self, t_s: float) -> np.ndarray:
         if self.duration_s <= 0:
@@ -111,6 +114,11 @@ class Robot:
     targets: np.ndarray
     trajectories: list[Trajectory] = field(default_factory=list)
     base_motion: BaseMotion | None = None
+    done_ids: deque[int] = field(default_factory=lambda: deque(maxlen=64))
+
+    def _done(self, command_id: int) -> None:
+        if command_id:
+            self.done_ids.append(command_id)
 
     @property
     def links(self) -> dict[str, sapien.physx.PhysxArticulationLinkComponent]:
@@ -129,32 +137,54 @@ class Robot:
         return self.articulation.get_qvel()
 
     def command(
-        self, names: list[str], positions: list[float], now_s: float, duration_s: float
+        self,
+        names: list[str],
+        positions: list[float],
+        now_s: float,
+        duration_s: float,
+        command_id: int = 0,
     ) -> None:
         idx = np.array([self.index(n) for n in names], dtype=int)
         limits = np.array([self.articulation.get_active_joints()[i].get_limits()[0] for i in idx])
         goal = np.clip(np.asarray(positions, float), limits[:, 0], limits[:, 1])
-        self.trajectories = [t for t in self.trajectories if not set(t.indices) & set(idx)]
-        self.trajectories.append(
+        kept = []
+        for t in self.trajectories:
+            if set(t.indices) & set(idx):
+                self._done(t.command_id)  # replaced
+            else:
+                kept.append(t)
+        kept.append(
             Trajectory(
                 indices=idx,
                 start=self.targets[idx].copy(),
                 goal=goal,
                 t0_s=now_s,
                 duration_s=duration_s,
+                command_id=command_id,
             )
         )
+        self.trajectories = kept
 
-    def drive_base(self, x_m: float, y_m: float, yaw_rad: float, max_speed_m_s: float) -> None:
+    def drive_base(
+        self, x_m: float, y_m: float, yaw_rad: float, max_speed_m_s: float, command_id: int = 0
+    ) -> None:
+        if self.base_motion is not None:
+            self._done(self.base_motion.command_id)  # replaced
         self.base_motion = BaseMotion(
-            goal=np.array([x_m, y_m, yaw_rad]), max_speed_m_s=max_speed_m_s
+            goal=np.array([x_m, y_m, yaw_rad]), max_speed_m_s=max_speed_m_s, command_id=command_id
         )
 
     def update(self, now_s: float, dt_s: float) -> None:
         """Advance trajectories and base motion; set drive targets and gravity compensation."""
         for traj in self.trajectories:
             self.targets[traj.indices] = traj.at(now_s)
-        self.trajectories = [t for t in self.trajectories if now_s < t.t0_s + t.duration_s]
+        running = []
+        for t in self.trajectories:
+            if now_s < t.t0_s + t.duration_s:
+                running.append(t)
+            else:
+                self._done(t.command_id)
+        self.trajectories = running
         if self.base_motion is not None:
             self._step_base(dt_s)
         for joint, target in zip(self.articulation.get_active_joints(), self.targets, strict=True):
@@ -177,6 +207,7 @@ class Robot:
         nxt[2] += np.clip(delta[2], -bm.max_yaw_rate_rad_s * dt_s, bm.max_yaw_rate_rad_s * dt_s)
         self.targets[idx] = nxt
         if dist <= 1e-9 and abs(delta[2]) <= 1e-9:
+            self._done(bm.command_id)
             self.base_motion = None
 
     def base_pose(self) -> tuple[float, float, float]:

@@ -19,6 +19,9 @@ class RobotModel:
     torso_joint: str
     finger_joints: tuple[str, ...]
     finger_offset_m: float  # gap contributed per finger at joint = 0 (pad face to TCP plane)
+    base_joints: tuple[str, str, str]  # planar base: x, y, yaw
+    head_joints: tuple[str, str]  # pan, tilt
+    head_camera_link: str
     ready_pose: dict[str, float] = field(default_factory=dict)  # IK's preferred posture
     # Semi-static path template out of the tucked (stowed) posture: joint-space waypoints
     # checked in the sim to clear the base and torso (no contacts on the way).
@@ -66,6 +69,9 @@ FETCH = RobotModel(
     # At joint 0 each pad's inner face lies 0.3 mm past the TCP plane (finger mesh, URDF
     # origin +-15.4 mm): the gap is the sum of the two joints minus 0.6 mm.
     finger_offset_m=-0.0003,
+    base_joints=("root_x_axis_joint", "root_y_axis_joint", "root_z_rotation_joint"),
+    head_joints=("head_pan_joint", "head_tilt_joint"),
+    head_camera_link="head_camera_link",
     ready_pose={
         "shoulder_pan_joint": 0.0,
         "shoulder_lift_joint": 0.4,

@@ -239,3 +239,38 @@ class GeometricVerifier:
             )
         fit = self.fit(points_world, support, object_type, model)
         return VerifierResult(verifier=NAME, p_default=fit.p_default, detail=fit.describe())
+
+
+@dataclass(kw_only=True, frozen=True)
+class Identification:
+    object_type: str
+    sigmas: float  # distance of the best resting posture of that type
+    runner_up: str | None
+    runner_up_sigmas: float
+
+
+def identify(
+    verifier: GeometricVerifier,
+    points_world: np.ndarray,
+    support: Plane,
+    candidates: dict[str, ObjectModel],
+) -> Identification:
+    """Which catalog type is this cloud? The type with a resting posture nearest to the
+    observed features (height, footprint, top cover), in sigmas. Product knowledge only."""
+    if not candidates:
+        raise ValueError("no candidate object types")
+    observed = observed_features(points_world, support, verifier.config)
+    scored = sorted(
+        (
+            min(
+                distance_sigmas(observed, p.features, verifier.config) for p in verifier.poses(t, m)
+            ),
+            t,
+        )
+        for t, m in candidates.items()
+    )
+    best_d, best = scored[0]
+    second_d, second = scored[1] if len(scored) > 1 else (math.inf, None)
+    return Identification(
+        object_type=best, sigmas=best_d, runner_up=second, runner_up_sigmas=second_d
+    )

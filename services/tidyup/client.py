@@ -1,0 +1,200 @@
+"""The robot as the orchestrator sees it: calls to the other services over the bus.
+
+Nothing here touches the simulator: base and head moves are BaseGoal / JointTargets messages
+whose completion the sim host reports by command id (JointState.done_ids), arm skills and
+perception are queryables. Each call has a timeout and raises :class:`StepFailed` with the
+reason when a service answers an error or nothing answers.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import zenoh
+
+from services.arm.kinematics import Chain
+from services.arm.messages import ArmReply, GripperCommand, PoseGoal
+from services.arm.robot_model import FETCH, RobotModel
+from services.bus import keys
+from services.bus.codec import NDArray, decode
+from services.bus.messages import (
+    Ack,
+    BaseGoal,
+    JointState,
+    JointTargets,
+    next_command_id,
+)
+from services.bus.rpc import RpcError, call
+from services.packing.messages import PackReply, PackRequest
+from services.perception.messages import ObjectsReply, ObjectsRequest, TrayReply, TrayRequest
+from services.posture.messages import (
+    BaseFaceReply,
+    BaseFaceRequest,
+    PostureReply,
+    PostureRequest,
+)
+
+
+class StepFailed(RuntimeError):
+    """A step could not be done; ``reason`` is for the run record."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+class RobotClient:
+    def __init__(
+        self, session: zenoh.Session, *, robot: str = keys.DEFAULT_ROBOT, model: RobotModel = FETCH
+    ) -> None:
+        self.session = session
+        self.robot = robot
+        self.model = model
+        self.head = Chain.from_urdf(model.urdf_path(), model.root_link, model.head_camera_link, [])
+        self._state: JointState | None = None
+        self._cv = threading.Condition()
+        self._sub = session.declare_subscriber(keys.joint_state(robot), self._on_state)
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        try:
+            msg = decode(sample.payload.to_bytes(), JointState)
+        except Exception:  # noqa: BLE001 - a malformed state is dropped (the sim logs its own)
+            return
+        with self._cv:
+            self._state = msg
+            self._cv.notify_all()
+
+    # --- state ---------------------------------------------------------------------------
+    def state(self, timeout_s: float = 10.0) -> JointState:
+        with self._cv:
+            if not self._cv.wait_for(lambda: self._state is not None, timeout_s):
+                raise StepFailed(f"no joint state on {keys.joint_state(self.robot)}")
+            assert self._state is not None
+            return self._state
+
+    def joints(self) -> dict[str, float]:
+        s = self.state()
+        return dict(zip(s.names, s.positions, strict=True))
+
+    def sim_time_s(self) -> float:
+        return self.state().header.stamp_s
+
+    def base_pose(self) -> tuple[float, float, float]:
+        q = self.joints()
+        x, y, yaw = self.model.base_joints
+        return q[x], q[y], q[yaw]
+
+    def _wait_done(self, command_id: int, timeout_s: float, what: str) -> None:
+        with self._cv:
+            ok = self._cv.wait_for(
+                lambda: self._state is not None and command_id in self._state.done_ids, timeout_s
+            )
+        if not ok:
+            raise StepFailed(f"{what} did not finish within {timeout_s:g} s")
+
+    # --- base and head -------------------------------------------------------------------
+    def drive(
+        self, x_m: float, y_m: float, yaw_rad: float, *, speed_m_s: float = 0.5, timeout_s=120.0
+    ) -> None:
+        """Drive the base to a planar pose and wait until it is there."""
+        cid = next_command_id()
+        x_m, y_m, yaw_rad = float(x_m), float(y_m), float(yaw_rad)
+        goal = BaseGoal(x_m=x_m, y_m=y_m, yaw_rad=yaw_rad, max_speed_m_s=speed_m_s, command_id=cid)
+        self._put(keys.base_goal(self.robot), goal)
+        self._wait_done(cid, timeout_s, f"base move to ({x_m:.2f}, {y_m:.2f})")
+        time.sleep(0.05)
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:  # the drives converge just after the goal
+            x, y, yaw = self.base_pose()
+            if math.hypot(x - x_m, y - y_m) < 0.01:
+                return
+            time.sleep(0.05)
+        raise StepFailed(f"base stopped at ({x:.2f}, {y:.2f}), goal ({x_m:.2f}, {y_m:.2f})")
+
+    def set_joints(self, targets: dict[str, float], duration_s: float, timeout_s=60.0) -> None:
+        cid = next_command_id()
+        msg = JointTargets(
+            names=list(targets),
+            positions=[float(v) for v in targets.values()],
+            duration_s=duration_s,
+            command_id=cid,
+        )
+        self._put(keys.joint_targets(self.robot), msg)
+        self._wait_done(cid, timeout_s, f"joint move of {', '.join(targets)}")
+
+    def head_angles_for(self, target_m: np.ndarray, q: dict[str, float]) -> dict[str, float]:
+        """Pan and tilt that put ``target_m`` on the head camera's optical axis (URDF FK)."""
+        q = dict(q)
+        pan, tilt = self.model.head_joints
+        for _ in range(6):  # the camera sits off the pan/tilt axes: fixed-point steps
+            pose, _ = self.head.fk(q)
+            forward, to = pose[:3, 0], np.asarray(target_m, float) - pose[:3, 3]
+            to /= np.linalg.norm(to)
+            azimuth = math.atan2(to[1], to[0]) - math.atan2(forward[1], forward[0])
+            q[pan] += (azimuth + math.pi) % (2 * math.pi) - math.pi
+            q[tilt] += math.asin(np.clip(forward[2], -1, 1)) - math.asin(np.clip(to[2], -1, 1))
+        return {pan: q[pan], tilt: q[tilt]}
+
+    def look_at(self, target_m, duration_s: float = 0.6) -> None:
+        self.set_joints(
+            self.head_angles_for(np.asarray(target_m, float), self.joints()), duration_s
+        )
+        time.sleep(0.05)
+
+    # --- arm -----------------------------------------------------------------------------
+    def move_tcp(
+        self, tcp_to_world: np.ndarray, *, duration_s: float = 2.0, torso_m: float | None = None
+    ) -> ArmReply:
+        goal = PoseGoal(
+            tcp_to_world=NDArray.of(np.asarray(tcp_to_world, np.float64)),
+            duration_s=duration_s,
+            torso_m=torso_m,
+        )
+        return self._call("arm", keys.arm_skill("move_pose", self.robot), goal, ArmReply, 240.0)
+
+    def gripper(self, opening_m: float, duration_s: float = 0.8) -> ArmReply:
+        cmd = GripperCommand(opening_m=opening_m, duration_s=duration_s)
+        return self._call("arm", keys.arm_skill("gripper", self.robot), cmd, ArmReply, 120.0)
+
+    def stop_arm(self) -> ArmReply:
+        return self._call("arm", keys.arm_skill("stop", self.robot), Ack(), ArmReply, 10.0)
+
+    # --- perception, posture, packing ------------------------------------------------------
+    def objects(self, mm_per_px: float = 1.0) -> ObjectsReply:
+        req = ObjectsRequest(mm_per_px=mm_per_px)
+        return self._call(
+            "perception", keys.perception("objects", self.robot), req, ObjectsReply, 120.0
+        )
+
+    def tray(self, tray: str, mm_per_px: float = 1.0) -> TrayReply:
+        req = TrayRequest(tray=tray, mm_per_px=mm_per_px)
+        return self._call("perception", keys.perception("tray", self.robot), req, TrayReply, 120.0)
+
+    def posture(self, req: PostureRequest) -> PostureReply:
+        key = keys.perception("posture", self.robot)
+        return self._call("posture", key, req, PostureReply, 300.0)
+
+    def base_face(self, req: BaseFaceRequest) -> BaseFaceReply:
+        key = keys.perception("base_face", self.robot)
+        return self._call("posture", key, req, BaseFaceReply, 60.0)
+
+    def pack(self, req: PackRequest) -> PackReply:
+        return self._call("packing", keys.packing_plan(self.robot), req, PackReply, 60.0)
+
+    # --- plumbing ------------------------------------------------------------------------
+    def _put(self, key: str, msg) -> None:
+        from services.bus.codec import encode
+
+        self.session.put(key, encode(msg))
+
+    def _call(self, service: str, key: str, req, reply_type, timeout_s: float):
+        try:
+            return call(self.session, key, req, reply_type, timeout_s=timeout_s)
+        except RpcError as exc:
+            raise StepFailed(f"{service} service: {exc.code}: {exc.message}") from None

@@ -1,0 +1,558 @@
+"""The tidy-up flow (the tidy-up paper's Fig. 3) as a state machine over bus calls.
+
+Per object: SEARCH (overview, detect, identify) -> APPROACH (drive to it, look again) ->
+VERIFY (posture: geometry + CLIP) -> ADJUST (when not default: grasp, turn the base face
+down, put back, verify again) -> GRASP (top grasp from depth + mask, retries) -> TRANSPORT
+(to the storage table) -> TRAY (markerless corners, live tray mask) -> PACK (non-overlapping
+convolution) -> PLACE (lower to contact, release, retreat) -> CHECK (re-observe the tray,
+compare with the plan) -> next. Every step has a timeout; each step's start and end is an
+event (:class:`TaskEvent`) given to ``emit`` (the service publishes them on the bus, the run
+record writes them as JSON lines).
+
+``system`` selects the paper's comparison:
+
+- ``proposed``: all of the above;
+- ``previous``: no posture check or adjustment, and packing against the tray mask it keeps
+  itself (the empty tray, updated with the masks it planned) instead of the live tray state,
+  with each object's mask as first seen;
+- ``fixed-point``: no posture check, no packing: every object goes to the tray's centre.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from services.arm.kinematics import Chain
+from services.bus.codec import NDArray
+from services.packing.algorithm import fit_tray_transform, tray_to_world
+from services.packing.messages import PackRequest
+from services.perception.messages import ObjectsReply, PerceivedObject, TrayReply
+from services.perception.pointcloud import Plane
+from services.posture.geometric import GeometricVerifier, identify
+from services.posture.messages import BaseFaceRequest, PostureRequest
+from services.sim.spec import ObjectModel
+from services.tidyup.client import RobotClient, StepFailed
+from services.tidyup.grasp import (
+    GraspConfig,
+    GraspError,
+    TopGrasp,
+    plan_adjustment,
+    plan_top_grasp,
+    stamp_footprint,
+    top_down_pose,
+)
+from services.tidyup.site import SiteMap
+
+CARRY_OFFSET_M = (0.3, 0.45)  # hand position in the base frame while carrying (fwd, left)
+
+
+class System(enum.StrEnum):
+    PROPOSED = "proposed"
+    PREVIOUS = "previous"
+    FIXED_POINT = "fixed-point"
+
+
+class Step(enum.StrEnum):
+    SEARCH = "search"
+    APPROACH = "approach"
+    VERIFY = "verify"
+    ADJUST = "adjust"
+    GRASP = "grasp"
+    TRANSPORT = "transport"
+    TRAY = "tray"
+    PACK = "pack"
+    PLACE = "place"
+    CHECK = "check"
+
+
+@dataclass(kw_only=True)
+class TidyupConfig:
+    system: System = System.PROPOSED
+    max_objects: int | None = None
+    grasp: GraspConfig = field(default_factory=GraspConfig)
+    grasp_attempts: int = 2
+    mm_per_px: float = 2.0
+    reach_m: float = 0.62  # object distance in front of the base for a pick
+    approach_torso_m: float = 0.0
+    carry_torso_m: float = 0.3
+    carry_clearance_m: float = 0.1  # object bottom above the tray's top while carrying
+    place_drop_m: float = 0.006  # release this far above the planned contact
+    check_tolerance_mm: float = 15.0  # placement error that triggers a nudge
+    step_timeout_s: float = 600.0  # wall time per step before the run gives the object up
+
+
+@dataclass(kw_only=True)
+class TaskEvent:
+    object_index: int
+    step: Step
+    phase: str  # "start" | "done" | "failed" | "info"
+    sim_time_s: float
+    wall_time_s: float
+    detail: str = ""
+    data: dict = field(default_factory=dict)
+
+
+@dataclass(kw_only=True)
+class ObjectOutcome:
+    index: int
+    object_type: str = "?"
+    placed: bool = False
+    skipped_reason: str = ""
+    adjusted: bool = False
+    sim_s: float = 0.0
+    wall_s: float = 0.0
+    step_sim_s: dict[str, float] = field(default_factory=dict)
+    planned_xy_yaw: tuple[float, float, float] | None = None  # world
+    observed_error_mm: float | None = None
+
+
+class TidyupRun:
+    """One tidy-up run: the robot's side only (bus calls), no simulator access."""
+
+    def __init__(
+        self,
+        robot: RobotClient,
+        site: SiteMap,
+        catalog: dict[str, ObjectModel],
+        config: TidyupConfig | None = None,
+        *,
+        emit: Callable[[TaskEvent], None] = lambda e: None,
+        images: Callable[[str, np.ndarray], None] = lambda name, img: None,
+    ) -> None:
+        self.robot = robot
+        self.site = site
+        self.catalog = catalog
+        self.config = config or TidyupConfig()
+        self.emit = emit
+        self.images = images
+        self.geometric = GeometricVerifier()
+        self.outcomes: list[ObjectOutcome] = []
+        self._wall0 = time.perf_counter()
+        self._remembered_free: np.ndarray | None = None  # the previous system's tray state
+        self._failed_at: list[np.ndarray] = []  # objects given up (not tried again)
+        self._last_free: np.ndarray | None = None
+        m = robot.model
+        self._arm_chain = Chain.from_urdf(
+            m.urdf_path(), m.root_link, m.tcp_link, list(m.arm_joints)
+        )
+
+    # --- events --------------------------------------------------------------------------
+    def _event(self, index: int, step: Step, phase: str, detail: str = "", **data) -> None:
+        self.emit(
+            TaskEvent(
+                object_index=index,
+                step=step,
+                phase=phase,
+                sim_time_s=self.robot.sim_time_s(),
+                wall_time_s=time.perf_counter() - self._wall0,
+                detail=detail,
+                data=data,
+            )
+        )
+
+    # --- the run -------------------------------------------------------------------------
+    def run(self) -> list[ObjectOutcome]:
+        index = 0
+        while self.config.max_objects is None or index < self.config.max_objects:
+            outcome = ObjectOutcome(index=index)
+            t_sim, t_wall = self.robot.sim_time_s(), time.perf_counter()
+            try:
+                more = self._one_object(outcome)
+            except StepFailed as exc:
+                outcome.skipped_reason = exc.reason
+                more = True
+            outcome.sim_s = self.robot.sim_time_s() - t_sim
+            outcome.wall_s = time.perf_counter() - t_wall
+            if not more:
+                break
+            self.outcomes.append(outcome)
+            index += 1
+        return self.outcomes
+
+    def _timed(self, outcome: ObjectOutcome, step: Step, fn, *args, **kwargs):
+        t0 = self.robot.sim_time_s()
+        w0 = time.perf_counter()
+        self._event(outcome.index, step, "start")
+        try:
+            result = fn(*args, **kwargs)
+        except StepFailed as exc:
+            self._event(outcome.index, step, "failed", exc.reason)
+            outcome.step_sim_s[step.value] = self.robot.sim_time_s() - t0
+            raise
+        dt = self.robot.sim_time_s() - t0
+        outcome.step_sim_s[step.value] = outcome.step_sim_s.get(step.value, 0.0) + dt
+        if time.perf_counter() - w0 > self.config.step_timeout_s:
+            raise StepFailed(f"{step.value} took longer than {self.config.step_timeout_s:g} s")
+        self._event(outcome.index, step, "done", f"{dt:.1f} s sim")
+        return result
+
+    def _one_object(self, outcome: ObjectOutcome) -> bool:
+        target_xy = self._timed(outcome, Step.SEARCH, self.search, outcome)
+        if target_xy is None:
+            return False
+        try:
+            self._handle(outcome, target_xy)
+        except StepFailed:
+            # Give this object up (it is not tried again); if it is in the hand, set it down
+            # where the hand is (the evaluator counts it as not placed) and go on.
+            self._failed_at.append(np.asarray(target_xy))
+            self._retreat_arm()
+            raise
+        return True
+
+    def _handle(self, outcome: ObjectOutcome, target_xy: np.ndarray) -> None:
+        obj, support, _ = self._timed(outcome, Step.APPROACH, self.approach, outcome, target_xy)
+        if self.config.system is System.PROPOSED:
+            if not self._timed(outcome, Step.VERIFY, self.verify, outcome, obj, support):
+                obj, support = self._timed(outcome, Step.ADJUST, self.adjust, outcome, obj, support)
+                outcome.adjusted = True
+        grasp = self._timed(outcome, Step.GRASP, self.grasp, outcome, obj, support)
+        self._timed(outcome, Step.TRANSPORT, self.transport, grasp)
+        tray = self._timed(outcome, Step.TRAY, self.tray_state, outcome)
+        pose = self._timed(outcome, Step.PACK, self.pack, outcome, obj, grasp, tray)
+        self._timed(outcome, Step.PLACE, self.place, grasp, pose, tray)
+        outcome.placed = True
+        if self.config.system is System.PROPOSED:
+            self._timed(outcome, Step.CHECK, self.check, outcome, obj, grasp, pose)
+
+    # --- steps ---------------------------------------------------------------------------
+    def search(self, outcome: ObjectOutcome) -> np.ndarray | None:
+        """Overview of the search area; the nearest object not given up is next."""
+        self._stow_for_driving()
+        self.robot.drive(*self.site.overview_pose)
+        cx, cy = self.site.search_center_xy_m
+        self.robot.look_at([cx, cy, 0.0])
+        reply = self.robot.objects(self.config.mm_per_px)
+        base = np.array(self.site.overview_pose[:2])
+        candidates = [
+            o
+            for o in reply.objects
+            if self._in_search_area(o.centroid_m)
+            and all(np.linalg.norm(np.array(o.centroid_m[:2]) - f) > 0.05 for f in self._failed_at)
+        ]
+        self._event(
+            outcome.index,
+            Step.SEARCH,
+            "info",
+            f"{len(reply.objects)} objects seen, {len(candidates)} to tidy",
+        )
+        if not candidates:
+            return None
+        nearest = min(candidates, key=lambda o: np.linalg.norm(np.array(o.centroid_m[:2]) - base))
+        return np.array(nearest.centroid_m[:2])
+
+    def _in_search_area(self, centroid) -> bool:
+        (cx, cy), (sx, sy) = self.site.search_center_xy_m, self.site.search_size_m
+        return abs(centroid[0] - cx) <= sx / 2 + 0.1 and abs(centroid[1] - cy) <= sy / 2 + 0.1
+
+    def approach(
+        self, outcome: ObjectOutcome, target_xy: np.ndarray
+    ) -> tuple[PerceivedObject, Plane, ObjectsReply]:
+        """Drive so the object is ``reach_m`` ahead, look at it, perceive it again close up."""
+        x, y = target_xy
+        self.robot.drive(x - self.config.reach_m, y, 0.0)
+        self.robot.look_at([x, y, 0.05])
+        reply = self.robot.objects(self.config.mm_per_px)
+        if not reply.objects:
+            raise StepFailed("nothing seen at the object's place")
+        obj = min(
+            reply.objects, key=lambda o: np.linalg.norm(np.array(o.centroid_m[:2]) - target_xy)
+        )
+        if np.linalg.norm(np.array(obj.centroid_m[:2]) - target_xy) > 0.1:
+            raise StepFailed("the object is not where the overview saw it")
+        support = Plane(normal=np.array(reply.support_normal), offset_m=reply.support_offset_m)
+        ident = identify(self.geometric, obj.points_world.numpy(), support, self.catalog)
+        outcome.object_type = ident.object_type
+        self._event(
+            outcome.index,
+            Step.APPROACH,
+            "info",
+            f"identified as {ident.object_type} ({ident.sigmas:.1f} sigma; next "
+            f"{ident.runner_up} {ident.runner_up_sigmas:.1f})",
+        )
+        self.images(f"obj{outcome.index}_mask", obj.top_mask.numpy())
+        return obj, support, reply
+
+    def verify(self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane) -> bool:
+        reply = self.robot.posture(
+            PostureRequest(
+                object_type=outcome.object_type,
+                points_world=obj.points_world,
+                support_normal=tuple(float(v) for v in support.normal),
+                support_offset_m=float(support.offset_m),
+            )
+        )
+        self._event(outcome.index, Step.VERIFY, "info", f"{reply.decision.value}: {reply.reason}")
+        return reply.decision.value == "default"
+
+    def adjust(
+        self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane
+    ) -> tuple[PerceivedObject, Plane]:
+        """The paper's Fig. 6: grasp the object at the end away from its base face, turn the
+        wrist so the base face points to the floor, set it down there, look again."""
+        cfg = self.config
+        points = obj.points_world.numpy().astype(float)
+        face = self.robot.base_face(
+            BaseFaceRequest(points=obj.points_world, object_type=outcome.object_type)
+        )
+        n = np.array(face.normal, float)
+        self._event(
+            outcome.index,
+            Step.ADJUST,
+            "info",
+            f"base face normal ({n[0]:.2f}, {n[1]:.2f}, {n[2]:.2f})",
+        )
+        try:
+            plan = plan_adjustment(points, support, n, cfg.grasp)
+        except GraspError as exc:
+            raise StepFailed(f"cannot adjust: {exc}") from None
+        torso = cfg.approach_torso_m
+        ok, why = self._pick(plan.grasp, lift_m=plan.lift_m)
+        if not ok:
+            self.robot.gripper(cfg.grasp.max_opening_m)
+            raise StepFailed(f"adjustment grasp: {why}")
+        x, y, yaw = self.robot.base_pose()
+        turned = plan.turned_pose(heading_rad=yaw)
+        hover = turned.copy()
+        hover[2, 3] += 0.04
+        for pose, duration in ((hover, 3.0), (turned, 1.5)):
+            r = self.robot.move_tcp(pose, duration_s=duration, torso_m=torso)
+            if not r.ok and pose is hover:
+                self.robot.move_tcp(plan.grasp.tcp_to_world(), duration_s=2.0, torso_m=torso)
+                self.robot.gripper(cfg.grasp.max_opening_m)
+                raise StepFailed(f"turning the object: {r.reason}")
+        self.robot.gripper(cfg.grasp.max_opening_m, duration_s=0.6)
+        back = turned.copy()
+        back[:3, 3] -= 0.10 * turned[:3, 0]  # out along the approach axis
+        self.robot.move_tcp(back, duration_s=1.2, torso_m=torso)
+        self._stow_for_driving()
+        again, support, _ = self.approach(outcome, plan.center_xy)
+        if not self.verify(outcome, again, support):
+            raise StepFailed("still not in its default posture after the adjustment")
+        return again, support
+
+    def grasp(self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane) -> TopGrasp:
+        cfg = self.config
+        last = ""
+        for attempt in range(cfg.grasp_attempts):
+            if attempt:  # look again: the object may have moved under the failed grasp
+                reply = self.robot.objects(cfg.mm_per_px)
+                if not reply.objects:
+                    raise StepFailed(f"object lost after a failed grasp ({last})")
+                c = np.array(obj.centroid_m[:2])
+                obj = min(
+                    reply.objects, key=lambda o: np.linalg.norm(np.array(o.centroid_m[:2]) - c)
+                )
+            try:
+                g = plan_top_grasp(obj.points_world.numpy(), support, cfg.grasp)
+            except GraspError as exc:
+                raise StepFailed(f"no grasp: {exc}") from None
+            ok, last = self._pick(g)
+            self._event(
+                outcome.index,
+                Step.GRASP,
+                "info",
+                f"attempt {attempt + 1}: {'holding' if ok else last}",
+                width_mm=round(g.width_m * 1000, 1),
+                yaw_deg=round(math.degrees(g.yaw_rad), 1),
+            )
+            if ok:
+                return g
+            self.robot.gripper(cfg.grasp.max_opening_m)
+            self._lift_to(g.position_m, 0.15, self.config.approach_torso_m)
+        raise StepFailed(f"grasp failed {cfg.grasp_attempts} times: {last}")
+
+    def _pick(self, g: TopGrasp, lift_m: float = 0.12) -> tuple[bool, str]:
+        torso = self.config.approach_torso_m
+        self.robot.gripper(g.opening_m)
+        above = g.position_m + [0, 0, 0.12]
+        r = self.robot.move_tcp(g.tcp_to_world(above), duration_s=3.0, torso_m=torso)
+        if not r.ok:
+            return False, f"pre-grasp: {r.reason}"
+        r = self.robot.move_tcp(g.tcp_to_world(), duration_s=1.5, torso_m=torso)
+        if not r.ok:
+            return False, f"descend: {r.reason}"
+        closed = self.robot.gripper(0.0)
+        if not closed.holding:
+            return False, f"fingers closed empty ({closed.opening_m * 1000:.0f} mm)"
+        self._lift_to(g.position_m, lift_m, torso)
+        check = self.robot.gripper(0.0, duration_s=0.3)
+        if not check.holding:
+            return False, "the object slipped out while lifting"
+        return True, ""
+
+    def _lift_to(self, xyz: np.ndarray, dz: float, torso: float) -> None:
+        tcp, _ = self._tcp(self.robot.joints())
+        yaw = math.atan2(tcp[1, 1], tcp[0, 1])
+        self.robot.move_tcp(
+            top_down_pose(np.asarray(xyz) + [0, 0, dz], yaw), duration_s=1.5, torso_m=torso
+        )
+
+    def _tcp(self, q: dict[str, float]):
+        return self._arm_chain.fk(q)
+
+    def _retreat_arm(self) -> None:
+        try:
+            self.robot.gripper(self.config.grasp.max_opening_m)
+            q = self.robot.joints()
+            tcp, _ = self._tcp(q)
+            self._lift_to(tcp[:3, 3], 0.15, self.config.approach_torso_m)
+        except StepFailed:
+            pass
+
+    def _stow_for_driving(self) -> None:
+        """Arm up and in before the base drives with nothing in the hand."""
+        if self.robot.model.is_tucked(self.robot.joints()):
+            return
+        x, y, yaw = self.robot.base_pose()
+        c, s = math.cos(yaw), math.sin(yaw)
+        ahead = np.array([x + 0.45 * c, y + 0.45 * s, 0.75])
+        self.robot.move_tcp(top_down_pose(ahead, yaw + math.pi / 2), duration_s=2.0, torso_m=0.3)
+
+    def _carry_pose(self, g: TopGrasp) -> None:
+        """Hand high and to the left of the base, where the head camera's view of the tray
+        stays clear; it stays over that point of the base while the base drives and turns."""
+        cfg = self.config
+        x, y, yaw = self.robot.base_pose()
+        carry_z = self.site.tray_top_z_m + 0.05 + cfg.carry_clearance_m + g.tcp_height_m
+        forward, left = CARRY_OFFSET_M
+        c, s = math.cos(yaw), math.sin(yaw)
+        tcp, _ = self._tcp(self.robot.joints())
+        hand_yaw = math.atan2(tcp[1, 1], tcp[0, 1])
+        above = tcp[:3, 3] + [0, 0, max(0.0, carry_z - tcp[2, 3])]
+        for target in (above, [x + forward * c - left * s, y + forward * s + left * c, carry_z]):
+            r = self.robot.move_tcp(
+                top_down_pose(target, hand_yaw), duration_s=2.5, torso_m=cfg.carry_torso_m
+            )
+            if not r.ok:
+                raise StepFailed(f"carry pose: {r.reason}")
+
+    def transport(self, g: TopGrasp) -> None:
+        """Lift high enough to clear the table and the tray, then drive to the storage pose."""
+
+        x, y, yaw = self.robot.base_pose()
+        self._carry_pose(g)
+        ox, oy, _ = self.site.overview_pose
+        self.robot.drive(ox, y, yaw, speed_m_s=0.3)
+        sx, sy, syaw = self.site.storage_pose
+        self.robot.drive(ox, y, syaw, speed_m_s=0.3)
+        self.robot.drive(sx, sy, syaw, speed_m_s=0.3)
+        if not self.robot.gripper(0.0, duration_s=0.3).holding:
+            raise StepFailed("the object fell while carrying it")
+
+    def tray_state(self, outcome: ObjectOutcome, tag: str = "before") -> TrayReply:
+        tx, ty = self.site.tray_center_xy_m
+        self.robot.look_at([tx, ty, self.site.tray_top_z_m])
+        reply = self.robot.tray(self.site.tray, self.config.mm_per_px)
+        self._last_free = reply.free_mask.numpy()
+        self.images(f"obj{outcome.index}_tray_{tag}", reply.free_mask.numpy())
+        return reply
+
+    def pack(
+        self, outcome: ObjectOutcome, obj: PerceivedObject, g: TopGrasp, tray: TrayReply
+    ) -> tuple[float, float, float, float]:
+        """World (x, y, z_floor, tcp_yaw) for the TCP at placement."""
+        mm = self.config.mm_per_px
+        corners = tray.corners_world_m.numpy()
+        floor_z = float(corners[:, 2].mean())
+        if self.config.system is System.FIXED_POINT:
+            centre = corners[:, :2].mean(axis=0)
+            return float(centre[0]), float(centre[1]), floor_z, g.yaw_rad
+        free = tray.free_mask.numpy()
+        if self.config.system is System.PREVIOUS:
+            if self._remembered_free is None:
+                self._remembered_free = np.ones_like(free)
+            free = self._remembered_free
+        ox, oy = obj.top_mask_origin_xy_m
+        grasp_px = (
+            float((g.position_m[0] - ox) * 1000 / mm),
+            float((oy - g.position_m[1]) * 1000 / mm),
+        )
+        reply = self.robot.pack(
+            PackRequest(
+                free_mask=NDArray.of(free),
+                object_mask=obj.top_mask,
+                mm_per_px=mm,
+                grasp_px=grasp_px,
+                grasp_axis_rad=float(-g.yaw_rad),
+                gripper_opening_mm=float(g.opening_m * 1000),
+                tray_corners_world_m=tray.corners_world_m,
+            )
+        )
+        if not reply.feasible:
+            raise StepFailed(f"no feasible placement: {reply.reason}")
+        assert reply.world_x_m is not None and reply.world_yaw_rad is not None
+        # Not wrapped: the held object turns with the TCP frame, a half turn included.
+        tcp_yaw = g.yaw_rad + reply.world_yaw_rad
+        outcome.planned_xy_yaw = (reply.world_x_m, reply.world_y_m, reply.world_yaw_rad)
+        self._event(
+            outcome.index,
+            Step.PACK,
+            "info",
+            f"tray x {reply.x_mm:.0f} mm, y {reply.y_mm:.0f} mm, yaw "
+            f"{math.degrees(reply.yaw_rad):.0f} deg ({reply.plan_ms:.0f} ms)",
+        )
+        if self.config.system is System.PREVIOUS:
+            self._remember_placement(reply, obj, free, g)
+        return reply.world_x_m, reply.world_y_m, floor_z, tcp_yaw
+
+    def _remember_placement(self, reply, obj: PerceivedObject, free: np.ndarray, g) -> None:
+        """The previous system's bookkeeping: stamp the planned footprint into its own mask."""
+        mm = self.config.mm_per_px
+        ox, oy = obj.top_mask_origin_xy_m
+        grasp_px = ((g.position_m[0] - ox) * 1000 / mm, (oy - g.position_m[1]) * 1000 / mm)
+        placed = stamp_footprint(
+            free.shape,
+            obj.top_mask.numpy(),
+            grasp_px,
+            reply.x_mm / mm - 0.5,
+            reply.y_mm / mm - 0.5,
+            reply.yaw_rad,
+        )
+        self._remembered_free = free & ~placed
+
+    def place(self, g: TopGrasp, pose, tray: TrayReply) -> None:
+        cfg = self.config
+        x, y, floor_z, tcp_yaw = pose
+        z = floor_z + g.tcp_height_m + cfg.place_drop_m
+        torso = cfg.carry_torso_m
+        r = self.robot.move_tcp(
+            top_down_pose([x, y, z + 0.08], tcp_yaw), duration_s=2.5, torso_m=torso
+        )
+        if not r.ok:
+            raise StepFailed(f"above the placement: {r.reason}")
+        r = self.robot.move_tcp(top_down_pose([x, y, z], tcp_yaw), duration_s=1.5, torso_m=torso)
+        self.robot.gripper(cfg.grasp.max_opening_m, duration_s=0.6)
+        self.robot.move_tcp(top_down_pose([x, y, z + 0.12], tcp_yaw), duration_s=1.2, torso_m=torso)
+
+    def check(self, outcome: ObjectOutcome, obj, g: TopGrasp, pose) -> None:
+        """Close the loop: look at the tray again and measure where the object went against
+        the plan (centroid of the newly occupied cells vs the planned grasp point)."""
+        before = self._last_free
+        self._carry_pose(g)
+        after = self.tray_state(outcome, tag="after")
+        new = before & ~after.free_mask.numpy() if before is not None else None
+        if new is None or new.sum() < 20:
+            self._event(outcome.index, Step.CHECK, "info", "no new occupied cells seen")
+            return
+        mm = self.config.mm_per_px
+        ys, xs = np.nonzero(new)
+        transform = fit_tray_transform(
+            after.corners_world_m.numpy(), width_mm=new.shape[1] * mm, depth_mm=new.shape[0] * mm
+        )
+        seen = tray_to_world(transform, (xs.mean() + 0.5) * mm, (ys.mean() + 0.5) * mm, 0.0)
+        err = 1000 * math.hypot(seen.x_m - pose[0], seen.y_m - pose[1])
+        outcome.observed_error_mm = err
+        verdict = "within" if err <= self.config.check_tolerance_mm else "beyond"
+        self._event(
+            outcome.index,
+            Step.CHECK,
+            "info",
+            f"seen {err:.0f} mm from the plan ({verdict} {self.config.check_tolerance_mm:g} mm)",
+        )

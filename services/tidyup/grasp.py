@@ -1,0 +1,217 @@
+"""Grasp pose estimation from an object's point cloud (depth + mask), for a parallel gripper.
+
+Method (a top grasp, which the Fetch reaches for everything in the tidy-up set):
+
+1. Heights above the support plane; the top is the 98th percentile (robust to stray points).
+2. The object's footprint is the points' XY; its principal axes come from the minimum-area
+   rectangle of the XY convex hull (OpenCV). The fingers close along the **short** side, so
+   the grasp width is the footprint's short extent: an upright can across its diameter, an
+   upright box across its thickness, a lying can or bottle across its diameter (the short
+   side of a lying cylinder's footprint).
+3. The TCP goes to the footprint rectangle's centre, ``depth`` below the top (half the height
+   at most, and no lower than ``min_tcp_height_m`` above the support so the fingertips stay
+   off it), with the approach axis pointing down.
+4. It is refused, with the reason, when the width plus clearance exceeds the opening.
+
+The gripper frame: x = approach (pointing down for a top grasp), y = the fingers' closing
+axis, z = x × y. ``yaw_rad`` is the world heading of the closing axis.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from services.perception.pointcloud import Plane
+
+
+class GraspError(ValueError):
+    """No feasible grasp for this object (the message says why)."""
+
+
+@dataclass(kw_only=True, frozen=True)
+class GraspConfig:
+    max_opening_m: float = 0.14
+    clearance_m: float = 0.02  # opening beyond the width before closing
+    depth_m: float = 0.035  # TCP below the object's top
+    min_tcp_height_m: float = 0.025  # TCP above the support (fingertips off the floor/tray)
+    min_points: int = 30
+
+
+@dataclass(kw_only=True, frozen=True)
+class TopGrasp:
+    position_m: np.ndarray  # TCP in the world
+    yaw_rad: float  # world heading of the fingers' closing axis
+    width_m: float  # object extent between the fingers
+    length_m: float  # footprint extent along the fingers (the other side)
+    height_m: float  # object top above the support
+    tcp_height_m: float  # TCP above the support (= above the object's bottom)
+    opening_m: float  # finger gap to open to before descending
+
+    def tcp_to_world(self, position_m: np.ndarray | None = None, yaw_rad: float | None = None):
+        """The TCP pose (4x4): approach down, closing axis at ``yaw_rad``."""
+        return top_down_pose(
+            self.position_m if position_m is None else position_m,
+            self.yaw_rad if yaw_rad is None else yaw_rad,
+        )
+
+
+def top_down_pose(position_m, yaw_rad: float) -> np.ndarray:
+    """Gripper x (approach) along world -z, y (closing axis) at heading ``yaw_rad``."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    y = np.array([c, s, 0.0])
+    x = np.array([0.0, 0.0, -1.0])
+    t = np.eye(4)
+    t[:3, :3] = np.stack([x, y, np.cross(x, y)], axis=1)
+    t[:3, 3] = position_m
+    return t
+
+
+def wrap_half_turn(angle: float) -> float:
+    """An angle in [-pi/2, pi/2): a parallel gripper is the same turned by a half turn."""
+    return (angle + math.pi / 2) % math.pi - math.pi / 2
+
+
+def plan_top_grasp(
+    points_world: np.ndarray, support: Plane, config: GraspConfig | None = None
+) -> TopGrasp:
+    cfg = config or GraspConfig()
+    pts = np.asarray(points_world, float)
+    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < cfg.min_points:
+        raise GraspError(f"need at least {cfg.min_points} points [N, 3], got {pts.shape}")
+    if abs(float(support.normal[2])) < 0.95:
+        raise GraspError("the support plane is not horizontal: no top grasp")
+    heights = support.height_m(pts)
+    top = float(np.percentile(heights, 98))
+    if top <= 0.005:
+        raise GraspError(f"object is {top * 1000:.0f} mm tall: nothing to grasp")
+    (cx, cy), (w, h), angle_deg = cv2.minAreaRect(pts[:, :2].astype(np.float32))
+    # OpenCV: side w lies along angle_deg; the fingers close along the short side.
+    axis = math.radians(angle_deg) if w <= h else math.radians(angle_deg) + math.pi / 2
+    width, length = (w, h) if w <= h else (h, w)
+    if width + cfg.clearance_m > cfg.max_opening_m:
+        raise GraspError(
+            f"object is {width * 1000:.0f} mm across its narrowest side; the gripper opens "
+            f"{cfg.max_opening_m * 1000:.0f} mm (with {cfg.clearance_m * 1000:.0f} mm clearance)"
+        )
+    tcp_h = max(top - min(cfg.depth_m, top / 2), cfg.min_tcp_height_m)
+    support_z = -support.offset_m / float(support.normal[2])  # plane height under (0, 0)
+    base_xy = np.array([cx, cy])
+    z_under = support_z - float(support.normal[:2] @ base_xy) / float(support.normal[2])
+    return TopGrasp(
+        position_m=np.array([cx, cy, z_under + tcp_h]),
+        yaw_rad=wrap_half_turn(axis),
+        width_m=float(width),
+        length_m=float(length),
+        height_m=top,
+        tcp_height_m=tcp_h,
+        opening_m=min(cfg.max_opening_m, float(width) + cfg.clearance_m),
+    )
+
+
+@dataclass(kw_only=True, frozen=True)
+class Adjustment:
+    """A posture adjustment (the tidy-up paper's Fig. 6) for an object whose base face points
+    sideways: a top grasp at the end away from the base face, a quarter turn about the
+    fingers' closing axis that points the base face down, and a set-down where it lay."""
+
+    grasp: TopGrasp
+    base_normal_xy: np.ndarray  # horizontal unit vector of the base face's outward normal
+    drop_m: float  # TCP to the base face, along the normal (the TCP height after the turn)
+    center_xy: np.ndarray  # where to set it down: its footprint centre
+    lift_m: float  # lift before turning, so the swinging base end clears the floor
+    set_down_clearance_m: float = 0.008
+
+    def turned_pose(self, heading_rad: float) -> np.ndarray:
+        """The TCP pose after the turn, approach axis along ``heading_rad`` (the robot's)."""
+        g = self.grasp.tcp_to_world()
+        n = np.array([*self.base_normal_xy, 0.0])
+        down = np.array([0.0, 0.0, -1.0])
+        axis = np.cross(n, down)
+        axis /= np.linalg.norm(axis)
+        q1 = _axis_angle(axis, math.pi / 2)  # n -> down
+        approach = q1 @ g[:3, 0]
+        psi = heading_rad - math.atan2(approach[1], approach[0])
+        q = _axis_angle(np.array([0.0, 0.0, 1.0]), psi) @ q1
+        t = np.eye(4)
+        t[:3, :3] = q @ g[:3, :3]
+        t[:3, 3] = [*self.center_xy, self.support_z_m + self.drop_m + self.set_down_clearance_m]
+        return t
+
+    @property
+    def support_z_m(self) -> float:
+        return float(self.grasp.position_m[2] - self.grasp.tcp_height_m)
+
+
+def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
+
+
+def plan_adjustment(
+    points_world: np.ndarray,
+    support: Plane,
+    base_normal: np.ndarray,
+    config: GraspConfig | None = None,
+    end_margin_m: float = 0.03,
+) -> Adjustment:
+    cfg = config or GraspConfig()
+    pts = np.asarray(points_world, float)
+    n = np.asarray(base_normal, float)
+    if np.linalg.norm(n[:2]) < 0.7 * np.linalg.norm(n):
+        raise GraspError("the base face already points up or down: turn about z is not needed")
+    n_xy = n[:2] / np.linalg.norm(n[:2])
+    perp = np.array([-n_xy[1], n_xy[0]])
+    along, across = pts[:, :2] @ n_xy, pts[:, :2] @ perp
+    lo, hi = float(np.percentile(along, 1)), float(np.percentile(along, 99))
+    a_lo, a_hi = float(np.percentile(across, 2)), float(np.percentile(across, 98))
+    width = a_hi - a_lo
+    if width + cfg.clearance_m > cfg.max_opening_m:
+        raise GraspError(f"object is {width * 1000:.0f} mm across: wider than the gripper opens")
+    length = hi - lo
+    grip_along = lo + min(end_margin_m, length / 2)  # near the end away from the base face
+    xy = grip_along * n_xy + 0.5 * (a_lo + a_hi) * perp
+    heights = support.height_m(pts)
+    top = float(np.percentile(heights, 98))
+    tcp_h = max(top - min(cfg.depth_m, top / 2), cfg.min_tcp_height_m)
+    support_z = float((-support.offset_m - support.normal[:2] @ xy) / support.normal[2])
+    closing_yaw = wrap_half_turn(math.atan2(perp[1], perp[0]))
+    grasp = TopGrasp(
+        position_m=np.array([xy[0], xy[1], support_z + tcp_h]),
+        yaw_rad=closing_yaw,
+        width_m=width,
+        length_m=length,
+        height_m=top,
+        tcp_height_m=tcp_h,
+        opening_m=min(cfg.max_opening_m, width + cfg.clearance_m),
+    )
+    drop = hi - grip_along
+    centre = 0.5 * (lo + hi) * n_xy + 0.5 * (a_lo + a_hi) * perp
+    return Adjustment(
+        grasp=grasp,
+        base_normal_xy=n_xy,
+        drop_m=drop,
+        center_xy=centre,
+        lift_m=drop + 0.05,
+    )
+
+
+def stamp_footprint(
+    shape: tuple[int, int],
+    object_mask: np.ndarray,
+    ref_px: tuple[float, float],
+    x_px: float,
+    y_px: float,
+    yaw_rad: float,
+) -> np.ndarray:
+    """The object mask turned by ``yaw_rad`` (+x towards +y, as the packer turns it) about its
+    reference point ``ref_px`` and moved so that point lands on (x_px, y_px), in ``shape``."""
+    m = cv2.getRotationMatrix2D((float(ref_px[0]), float(ref_px[1])), -math.degrees(yaw_rad), 1.0)
+    m[:, 2] += [x_px - ref_px[0], y_px - ref_px[1]]
+    out = cv2.warpAffine(
+        object_mask.astype(np.uint8), m, (shape[1], shape[0]), flags=cv2.INTER_NEAREST
+    )
+    return out.astype(bool)

@@ -1,0 +1,105 @@
+"""Grasp planning for the tidy-up: top grasps and posture-adjustment plans on synthetic clouds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from services.perception.pointcloud import Plane
+from services.tidyup.grasp import (
+    GraspConfig,
+    GraspError,
+    plan_adjustment,
+    plan_top_grasp,
+    stamp_footprint,
+    top_down_pose,
+)
+
+FLOOR = Plane(normal=np.array([0.0, 0.0, 1.0]), offset_m=0.0)
+RNG = np.random.default_rng(0)
+
+
+def box_cloud(size, yaw_deg=0.0, centre=(1.0, 0.2), n=3000) -> np.ndarray:
+    """Points on the visible (top and sides) surface of a box resting on the floor."""
+    p = RNG.uniform(-0.5, 0.5, (n, 3)) * size
+    face = RNG.integers(0, 3, n)
+    p[np.arange(n), face] = np.sign(RNG.uniform(-1, 1, n)) * np.asarray(size)[face] / 2
+    p[:, 2] += size[2] / 2
+    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    p[:, :2] = p[:, :2] @ np.array([[c, s], [-s, c]]) + centre
+    return p
+
+
+def cylinder_cloud(radius, length, axis, centre, n=3000) -> np.ndarray:
+    t = RNG.uniform(-length / 2, length / 2, n)
+    a = RNG.uniform(0, 2 * math.pi, n)
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    u = np.cross(axis, [0, 0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0, 0])
+    u /= np.linalg.norm(u)
+    v = np.cross(axis, u)
+    return (
+        np.asarray(centre)
+        + t[:, None] * axis
+        + radius * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * v)
+    )
+
+
+def test_upright_can_is_grasped_across_its_diameter_below_the_top() -> None:
+    pts = cylinder_cloud(0.033, 0.101, [0, 0, 1], [1.0, 0.2, 0.0505])
+    g = plan_top_grasp(pts, FLOOR)
+    assert g.width_m == pytest.approx(0.066, abs=0.004)
+    assert g.height_m == pytest.approx(0.101, abs=0.003)
+    assert g.position_m[2] == pytest.approx(0.101 - 0.035, abs=0.004)
+    np.testing.assert_allclose(g.position_m[:2], [1.0, 0.2], atol=0.003)
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 30.0, -60.0, 89.0])
+def test_box_fingers_close_along_its_thin_side(yaw_deg) -> None:
+    pts = box_cloud((0.16, 0.06, 0.21), yaw_deg)
+    g = plan_top_grasp(pts, FLOOR)
+    assert g.width_m == pytest.approx(0.06, abs=0.004)
+    assert g.length_m == pytest.approx(0.16, abs=0.004)
+    thin_axis = math.radians(yaw_deg) + math.pi / 2
+    diff = (g.yaw_rad - thin_axis + math.pi / 2) % math.pi - math.pi / 2
+    assert abs(diff) < math.radians(3)
+    closing = top_down_pose(g.position_m, g.yaw_rad)[:3, 1]
+    assert closing[2] == pytest.approx(0.0) and top_down_pose(g.position_m, 0)[2, 0] == -1
+
+
+def test_too_wide_an_object_is_refused_with_the_reason() -> None:
+    pts = box_cloud((0.2, 0.16, 0.06))
+    with pytest.raises(GraspError, match="160 mm across"):
+        plan_top_grasp(pts, FLOOR, GraspConfig(max_opening_m=0.14))
+
+
+def test_adjustment_grasps_the_far_end_and_turns_the_base_face_down() -> None:
+    length = 0.25
+    pts = cylinder_cloud(0.0375, length, [1, 0, 0], [1.0, 0.0, 0.0375])
+    base_normal = np.array([1.0, 0.0, 0.0])  # the base face looks along +x
+    plan = plan_adjustment(pts, FLOOR, base_normal)
+    assert plan.grasp.position_m[0] == pytest.approx(1.0 - length / 2 + 0.03, abs=0.005)
+    assert plan.drop_m == pytest.approx(length - 0.03, abs=0.006)
+    turned = plan.turned_pose(heading_rad=0.0)
+    # The object turns with the hand: the base face's normal goes to -z.
+    rot = turned[:3, :3] @ plan.grasp.tcp_to_world()[:3, :3].T
+    np.testing.assert_allclose(rot @ base_normal, [0, 0, -1], atol=1e-9)
+    assert turned[:3, 0] @ [1, 0, 0] == pytest.approx(1.0)  # approach along the robot's heading
+    assert turned[2, 3] == pytest.approx(plan.drop_m + plan.set_down_clearance_m, abs=1e-9)
+
+
+def test_adjustment_is_refused_when_the_base_face_is_already_down() -> None:
+    pts = cylinder_cloud(0.033, 0.1, [0, 0, 1], [1.0, 0.0, 0.05])
+    with pytest.raises(GraspError):
+        plan_adjustment(pts, FLOOR, np.array([0.0, 0.0, -1.0]))
+
+
+def test_stamped_footprint_turns_like_the_packer() -> None:
+    mask = np.zeros((11, 31), bool)
+    mask[3:8, 2:29] = True  # 27 x 5 px, long along x
+    out = stamp_footprint((60, 60), mask, (15.0, 5.0), 30.0, 30.0, math.pi / 2)
+    ys, xs = np.nonzero(out)
+    assert out.sum() == mask.sum()
+    assert np.ptp(ys) + 1 == 27 and np.ptp(xs) + 1 == 5  # now long along y
+    assert (xs.mean(), ys.mean()) == pytest.approx((30.0, 30.0), abs=0.6)

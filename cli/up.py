@@ -183,12 +183,20 @@ def up(
 
 
 def demo(
-    out: Annotated[Path, typer.Option(help="Where the demo writes its pictures.")] = Path(
-        "runs/demo"
-    ),
+    out: Annotated[Path, typer.Option(help="The run folder.")] = Path("runs/demo"),
 ) -> None:
-    """The main job on the default scene: for now, render home_tidyup from the head camera."""
-    from cli.scene import render
+    """The main job on the default scene: the tidy-up run on home_tidyup, with its report."""
+    from cli.run import print_summary, run_tidyup
+    from services.tidyup.flow import System
 
-    render("home_tidyup", camera="head", out=out / "head.png", seed=None, width=None)
-    console.print(f"demo done: see {out / 'head.png'} and {out / 'head_depth.png'}")
+    record = run_tidyup(
+        scene="home_tidyup",
+        seed=None,
+        objects=None,
+        trials=1,
+        system=System.PROPOSED,
+        out=out,
+        realtime_factor=1.0,
+    )
+    print_summary(record)
+    console.print(f"demo done: the report is {record.directory / 'report.md'}")

@@ -44,3 +44,13 @@ def test_service_does_not_touch_the_simulator(package: Path) -> None:
         # The scene *schema* (object catalog, categories) is configuration, not ground truth.
         bad.discard("services.sim.spec")
         assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"
+
+
+@pytest.mark.parametrize("package", [p for p in BUS_ONLY if p.name != "bus"], ids=lambda p: p.name)
+def test_service_does_not_ask_the_sim_for_ground_truth(package: Path) -> None:
+    """The truth messages live in services/bus (where keys and types are defined once); only
+    the sim host answers them and only the evaluator asks."""
+    for path in package.rglob("*.py"):
+        text = path.read_text()
+        for name in ("SIM_TRUTH", "TruthRequest", "SimTruth"):
+            assert name not in text, f"{path.relative_to(ROOT)} uses {name} (evaluator only)"

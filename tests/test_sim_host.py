@@ -200,3 +200,14 @@ def test_commands_are_reported_done_when_over_or_replaced(host) -> None:
     assert last.header.stamp_s - start >= 0.5
     pan = last.positions[last.names.index("head_pan_joint")]
     assert pan == pytest.approx(-0.1, abs=0.05)
+
+
+def test_truth_is_served_for_the_evaluator(host) -> None:
+    from services.bus.messages import SimTruth, TruthRequest
+
+    _, session = host
+    truth = call(session, keys.SIM_TRUTH, TruthRequest(), SimTruth, timeout_s=30)
+    (box,) = truth.furniture
+    assert box.name == "box" and box.kind == "container"
+    assert box.center_xy_m == pytest.approx((1.5, 0.0))
+    assert truth.objects == [] and truth.sim_time_s > 0

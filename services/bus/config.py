@@ -52,6 +52,9 @@ def check_endpoint(endpoint: str, *, listen: bool = False) -> str:
     return endpoint
 
 
+LEASE_MS = 1000
+
+
 @dataclass(kw_only=True)
 class BusConfig:
     """``mode``: peer (default), client or router. A router with no ``listen`` endpoint
@@ -91,6 +94,10 @@ class BusConfig:
         cfg.insert_json5("connect/endpoints", json.dumps(self.connect))
         if self.connect_timeout_s > 0:
             cfg.insert_json5("connect/timeout_ms", str(round(self.connect_timeout_s * 1000)))
+        # A killed process's session (and its liveliness tokens) is dropped after one lease
+        # without keep-alives: 1 s instead of Zenoh's 10 s, so the orchestrator notices a
+        # lost service within 2 s. Keep-alives come from Zenoh's own threads, not the GIL.
+        cfg.insert_json5("transport/link/tx/lease", str(LEASE_MS))
         return cfg
 
     def describe(self) -> str:

@@ -26,6 +26,9 @@ def _seg(value: str, what: str) -> str:
 # --- sim host ---------------------------------------------------------------------------
 SIM_CLOCK = f"{ROOT}/sim/clock"
 SIM_CONTROL = f"{ROOT}/sim/control"  # queryable: SimCommand -> SimStatus
+# queryable: TruthRequest -> SimTruth. Ground truth for the evaluator only; no robot-side
+# service may ask it (tests/test_architecture.py checks).
+SIM_TRUTH = f"{ROOT}/sim/truth"
 
 
 def joint_state(robot: str = DEFAULT_ROBOT) -> str:

@@ -75,6 +75,38 @@ class JointState(Message):
     done_ids: list[int] = []
 
 
+@register
+class TruthRequest(Message):
+    pass
+
+
+class TrueObject(msgspec.Struct, kw_only=True):
+    name: str
+    type: str
+    position_m: tuple[float, float, float]
+    rotation: list[list[float]]  # 3x3 world rotation of the object frame (z up = default)
+    speed_m_s: float
+
+
+class TrueFurniture(msgspec.Struct, kw_only=True):
+    name: str
+    kind: str
+    center_xy_m: tuple[float, float]
+    yaw_rad: float
+    top_z_m: float  # support surface (a tray's floor)
+    tray: str | None = None  # the tray size name
+
+
+@register
+class SimTruth(Message):
+    """The simulator's state, for the evaluator (never for the robot's services)."""
+
+    sim_time_s: float
+    seed: int
+    objects: list[TrueObject]
+    furniture: list[TrueFurniture]
+
+
 _command_ids = itertools.count(random.SystemRandom().getrandbits(48) + 1)
 
 

@@ -11,6 +11,12 @@ from services.bus.codec import Message, NDArray, register
 class ObjectsRequest(Message):
     camera: str = "head"  # the perception service asks this camera for a fresh frame
     mm_per_px: float = 1.0
+    # Look only here: world x, y and radius (m); the support is the plane there.
+    roi: tuple[float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if self.roi is not None and not self.roi[2] > 0:
+            raise ValueError(f"roi radius must be > 0, got {self.roi[2]}")
 
 
 class PerceivedObject(msgspec.Struct, kw_only=True):

@@ -92,15 +92,23 @@ def detect_objects(
     *,
     segmenter: InstanceSegmenter | None = None,
     config: DetectionConfig | None = None,
+    roi: tuple[float, float, float] | None = None,
 ) -> Detections:
-    """Objects standing on the frame's support plane, each with its points, mask and box."""
+    """Objects standing on the frame's support plane, each with its points, mask and box.
+
+    ``roi`` (x, y, radius in m, world) keeps only the points within that horizontal circle:
+    "look here" — the support is then the plane there (a table top rather than the floor
+    around it)."""
     config = config or DetectionConfig()
     points, valid = world_points(frame)
+    if roi is not None:
+        x, y, r = roi
+        valid = valid & (np.hypot(points[..., 0] - x, points[..., 1] - y) <= r)
     plane = support_plane(points, valid, config)
     if segmenter is None:
         instance_masks = cluster_masks(points, valid, plane, config)
     else:
-        instance_masks = segmenter.segment(frame)
+        instance_masks = [m & valid for m in segmenter.segment(frame)]
     above = valid & (plane.height_m(points) > config.min_height_m)
     objects = []
     for instance in instance_masks:

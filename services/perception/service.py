@@ -70,7 +70,7 @@ class PerceptionService(Service):
     def objects(self, req: ObjectsRequest) -> ObjectsReply:
         frame = self._frame(req.camera)
         t0 = time.perf_counter()
-        det = detect_objects(frame)
+        det = detect_objects(frame, roi=req.roi)
         cfg = MaskConfig(mm_per_px=req.mm_per_px)
         objects = []
         for o in det.objects:

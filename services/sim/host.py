@@ -17,6 +17,8 @@ import threading
 import time
 from dataclasses import dataclass
 
+import numpy as np
+import sapien
 import zenoh
 
 from services.bus import keys
@@ -30,6 +32,10 @@ from services.bus.messages import (
     SimCommand,
     SimOp,
     SimStatus,
+    SimTruth,
+    TrueFurniture,
+    TrueObject,
+    TruthRequest,
 )
 from services.bus.rpc import QueuedServer, RpcError
 from services.bus.service import Service
@@ -76,6 +82,7 @@ class SimHost(Service):
         self.lidars: list[LidarService] = []
         self._inbox: queue.SimpleQueue = queue.SimpleQueue()
         self._control: QueuedServer | None = None
+        self._truth: QueuedServer | None = None
         self._paused = config.start_paused
         self._pending_steps = 0
         self._step = 0
@@ -108,6 +115,7 @@ class SimHost(Service):
         for s in (*self.cameras, *self.lidars):
             s.start()
         self._control = self.serve_queued(keys.SIM_CONTROL, SimCommand, self._on_control)
+        self._truth = self.serve_queued(keys.SIM_TRUTH, TruthRequest, self._on_truth)
         self.subscribe(keys.joint_targets(self.robot), JointTargets, self._inbox.put)
         self.subscribe(keys.base_goal(self.robot), BaseGoal, self._inbox.put)
 
@@ -153,6 +161,36 @@ class SimHost(Service):
         elif cmd.op is SimOp.RESET:
             self._reset(self.world.seed if cmd.seed is None else cmd.seed)
         return self.status()
+
+    def _on_truth(self, _req: TruthRequest) -> SimTruth:
+        objects = []
+        for name, (placed, entity) in self.world.objects.items():
+            body = entity.find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
+            speed = float(np.linalg.norm(body.get_linear_velocity())) if body else 0.0
+            pose = entity.pose.to_transformation_matrix()
+            objects.append(
+                TrueObject(
+                    name=name,
+                    type=placed.type,
+                    position_m=tuple(float(v) for v in pose[:3, 3]),
+                    rotation=pose[:3, :3].tolist(),
+                    speed_m_s=speed,
+                )
+            )
+        furniture = [
+            TrueFurniture(
+                name=name,
+                kind=f.spec.kind.value,
+                center_xy_m=(float(f.center_m[0]), float(f.center_m[1])),
+                yaw_rad=float(f.yaw_rad),
+                top_z_m=float(f.top_z_m),
+                tray=f.spec.tray,
+            )
+            for name, f in self.world.furniture.items()
+        ]
+        return SimTruth(
+            sim_time_s=self._sim_time_s, seed=self.world.seed, objects=objects, furniture=furniture
+        )
 
     def _reset(self, seed: int) -> None:
         self.world = self._build(seed)
@@ -227,8 +265,9 @@ class SimHost(Service):
                 self._apply(self._inbox.get_nowait())
             except queue.Empty:
                 break
-        assert self._control is not None
+        assert self._control is not None and self._truth is not None
         self._control.poll()
+        self._truth.poll()
         if self._paused:
             for s in self.cameras:  # capture requests are answered while paused too
                 s.tick(self._sim_time_s)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Callable
 
 import numpy as np
 import zenoh
@@ -23,8 +24,10 @@ from services.bus.codec import NDArray, decode
 from services.bus.messages import (
     Ack,
     BaseGoal,
+    CaptureRequest,
     JointState,
     JointTargets,
+    RGBDFrame,
     next_command_id,
 )
 from services.bus.rpc import RpcError, call
@@ -56,6 +59,9 @@ class RobotClient:
         self.head = Chain.from_urdf(model.urdf_path(), model.root_link, model.head_camera_link, [])
         self._state: JointState | None = None
         self._cv = threading.Condition()
+        # Set by the orchestrator service: a reason to stop (a lost service), checked by
+        # every wait and call.
+        self.abort_check: Callable[[], str | None] = lambda: None
         self._sub = session.declare_subscriber(keys.joint_state(robot), self._on_state)
 
     def close(self) -> None:
@@ -90,13 +96,22 @@ class RobotClient:
         x, y, yaw = self.model.base_joints
         return q[x], q[y], q[yaw]
 
+    def _check_abort(self) -> None:
+        reason = self.abort_check()
+        if reason:
+            raise StepFailed(reason)
+
     def _wait_done(self, command_id: int, timeout_s: float, what: str) -> None:
-        with self._cv:
-            ok = self._cv.wait_for(
-                lambda: self._state is not None and command_id in self._state.done_ids, timeout_s
-            )
-        if not ok:
-            raise StepFailed(f"{what} did not finish within {timeout_s:g} s")
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self._check_abort()
+            with self._cv:
+                if self._cv.wait_for(
+                    lambda: self._state is not None and command_id in self._state.done_ids, 0.2
+                ):
+                    return
+            if time.monotonic() > deadline:
+                raise StepFailed(f"{what} did not finish within {timeout_s:g} s")
 
     # --- base and head -------------------------------------------------------------------
     def drive(
@@ -162,12 +177,29 @@ class RobotClient:
         cmd = GripperCommand(opening_m=opening_m, duration_s=duration_s)
         return self._call("arm", keys.arm_skill("gripper", self.robot), cmd, ArmReply, 120.0)
 
-    def stop_arm(self) -> ArmReply:
-        return self._call("arm", keys.arm_skill("stop", self.robot), Ack(), ArmReply, 10.0)
+    def stop_arm(self, force: bool = False) -> ArmReply | None:
+        """Hold the arm where it is. ``force``: command the sim's drives directly (the arm
+        service answers skills one at a time, so its stop would wait for the current move)."""
+        if not force:
+            return self._call("arm", keys.arm_skill("stop", self.robot), Ack(), ArmReply, 10.0)
+        q = self.joints()
+        names = [*self.model.arm_joints, *self.model.finger_joints, self.model.torso_joint]
+        hold = JointTargets(names=names, positions=[q[n] for n in names], duration_s=0.0)
+        self._put(keys.joint_targets(self.robot), hold)
+        return None
+
+    def snapshot(self, camera: str = "head") -> np.ndarray:
+        """An RGB picture from a camera, for the run record (not for decisions)."""
+        frame = self._call(
+            "camera", keys.camera_capture(camera, self.robot), CaptureRequest(), RGBDFrame, 60.0
+        )
+        return frame.rgb.numpy()
 
     # --- perception, posture, packing ------------------------------------------------------
-    def objects(self, mm_per_px: float = 1.0) -> ObjectsReply:
-        req = ObjectsRequest(mm_per_px=mm_per_px)
+    def objects(
+        self, mm_per_px: float = 1.0, roi: tuple[float, float, float] | None = None
+    ) -> ObjectsReply:
+        req = ObjectsRequest(mm_per_px=mm_per_px, roi=roi)
         return self._call(
             "perception", keys.perception("objects", self.robot), req, ObjectsReply, 120.0
         )
@@ -194,7 +226,11 @@ class RobotClient:
         self.session.put(key, encode(msg))
 
     def _call(self, service: str, key: str, req, reply_type, timeout_s: float):
+        self._check_abort()
         try:
-            return call(self.session, key, req, reply_type, timeout_s=timeout_s)
+            reply = call(self.session, key, req, reply_type, timeout_s=timeout_s)
         except RpcError as exc:
+            self._check_abort()  # an abort explains a failed call better
             raise StepFailed(f"{service} service: {exc.code}: {exc.message}") from None
+        self._check_abort()
+        return reply

@@ -50,6 +50,10 @@ from services.tidyup.grasp import (
 from services.tidyup.site import SiteMap
 
 CARRY_OFFSET_M = (0.3, 0.45)  # hand position in the base frame while carrying (fwd, left)
+# Where a turned object is stood on the storage table, from the storage pose (fwd, +-left):
+# beside the tray, whose outer half-width is ~0.2 m on a 0.8 m table.
+SET_DOWN_OFFSET_M = (0.68, 0.3)
+SET_DOWN_TORSO_M = 0.15
 
 
 class System(enum.StrEnum):
@@ -85,6 +89,7 @@ class TidyupConfig:
     place_drop_m: float = 0.006  # release this far above the planned contact
     check_tolerance_mm: float = 15.0  # placement error that triggers a nudge
     step_timeout_s: float = 600.0  # wall time per step before the run gives the object up
+    record_views: bool = True  # camera pictures for the run record (one render each)
 
 
 @dataclass(kw_only=True)
@@ -124,6 +129,7 @@ class TidyupRun:
         *,
         emit: Callable[[TaskEvent], None] = lambda e: None,
         images: Callable[[str, np.ndarray], None] = lambda name, img: None,
+        after_object: Callable[[ObjectOutcome], None] = lambda o: None,
     ) -> None:
         self.robot = robot
         self.site = site
@@ -131,12 +137,14 @@ class TidyupRun:
         self.config = config or TidyupConfig()
         self.emit = emit
         self.images = images
+        self.after_object = after_object
         self.geometric = GeometricVerifier()
         self.outcomes: list[ObjectOutcome] = []
         self._wall0 = time.perf_counter()
         self._remembered_free: np.ndarray | None = None  # the previous system's tray state
         self._failed_at: list[np.ndarray] = []  # objects given up (not tried again)
         self._last_free: np.ndarray | None = None
+        self._held_tcp_height: float | None = None
         m = robot.model
         self._arm_chain = Chain.from_urdf(
             m.urdf_path(), m.root_link, m.tcp_link, list(m.arm_joints)
@@ -172,6 +180,9 @@ class TidyupRun:
             if not more:
                 break
             self.outcomes.append(outcome)
+            self.after_object(outcome)
+            if self.robot.abort_check():
+                break  # a lost service: the run stops here, the record says why
             index += 1
         return self.outcomes
 
@@ -200,8 +211,10 @@ class TidyupRun:
             self._handle(outcome, target_xy)
         except StepFailed:
             # Give this object up (it is not tried again); if it is in the hand, set it down
-            # where the hand is (the evaluator counts it as not placed) and go on.
+            # (on the table beside the tray when the robot is there) and go on.
             self._failed_at.append(np.asarray(target_xy))
+            if not self.robot.abort_check():
+                self._set_aside()
             self._retreat_arm()
             raise
         return True
@@ -247,6 +260,10 @@ class TidyupRun:
         nearest = min(candidates, key=lambda o: np.linalg.norm(np.array(o.centroid_m[:2]) - base))
         return np.array(nearest.centroid_m[:2])
 
+    def _view(self, name: str) -> None:
+        if self.config.record_views:
+            self.images(name, self.robot.snapshot())
+
     def _in_search_area(self, centroid) -> bool:
         (cx, cy), (sx, sy) = self.site.search_center_xy_m, self.site.search_size_m
         return abs(centroid[0] - cx) <= sx / 2 + 0.1 and abs(centroid[1] - cy) <= sy / 2 + 0.1
@@ -277,6 +294,7 @@ class TidyupRun:
             f"{ident.runner_up} {ident.runner_up_sigmas:.1f})",
         )
         self.images(f"obj{outcome.index}_mask", obj.top_mask.numpy())
+        self._view(f"obj{outcome.index}_view")
         return obj, support, reply
 
     def verify(self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane) -> bool:
@@ -294,8 +312,14 @@ class TidyupRun:
     def adjust(
         self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane
     ) -> tuple[PerceivedObject, Plane]:
-        """The paper's Fig. 6: grasp the object at the end away from its base face, turn the
-        wrist so the base face points to the floor, set it down there, look again."""
+        """The paper's Fig. 6: base-face estimation, a grasp at the end away from the base face,
+        a turn of the wrist that points the base face down, set down, look again, verify.
+
+        The Fetch cannot hold its gripper level near the floor (no collision-free IK for a
+        horizontal TCP below about 0.23 m: the forearm meets the base), so the turned object
+        is set down on the storage table beside the tray, where the head camera looks at it
+        again; the flow then grasps it from there like any upright object, with the mask of
+        its default posture from that re-observation."""
         cfg = self.config
         points = obj.points_world.numpy().astype(float)
         face = self.robot.base_face(
@@ -312,37 +336,79 @@ class TidyupRun:
             plan = plan_adjustment(points, support, n, cfg.grasp)
         except GraspError as exc:
             raise StepFailed(f"cannot adjust: {exc}") from None
-        torso = cfg.approach_torso_m
-        ok, why = self._pick(plan.grasp, lift_m=plan.lift_m)
+        ok, why = self._pick(plan.grasp)
         if not ok:
             self.robot.gripper(cfg.grasp.max_opening_m)
             raise StepFailed(f"adjustment grasp: {why}")
-        x, y, yaw = self.robot.base_pose()
-        turned = plan.turned_pose(heading_rad=yaw)
-        hover = turned.copy()
-        hover[2, 3] += 0.04
-        for pose, duration in ((hover, 3.0), (turned, 1.5)):
-            r = self.robot.move_tcp(pose, duration_s=duration, torso_m=torso)
-            if not r.ok and pose is hover:
-                self.robot.move_tcp(plan.grasp.tcp_to_world(), duration_s=2.0, torso_m=torso)
-                self.robot.gripper(cfg.grasp.max_opening_m)
-                raise StepFailed(f"turning the object: {r.reason}")
-        self.robot.gripper(cfg.grasp.max_opening_m, duration_s=0.6)
-        back = turned.copy()
-        back[:3, 3] -= 0.10 * turned[:3, 0]  # out along the approach axis
-        self.robot.move_tcp(back, duration_s=1.2, torso_m=torso)
-        self._stow_for_driving()
-        again, support, _ = self.approach(outcome, plan.center_xy)
+        self.transport(plan.grasp)
+        spot, side = self._set_down_turned(outcome, plan)
+        self._hand_aside(-side)
+        self.robot.look_at([spot[0], spot[1], self.site.tray_top_z_m])
+        reply = self.robot.objects(cfg.mm_per_px, roi=(float(spot[0]), float(spot[1]), 0.13))
+        support = Plane(normal=np.array(reply.support_normal), offset_m=reply.support_offset_m)
+        table_h = float(support.height_m(np.array([spot[0], spot[1], 0.0])))
+        if abs(table_h + self.site.tray_top_z_m) > 0.03:  # the plane passes ~table_z above 0
+            raise StepFailed(f"the table was not found as the support (plane {table_h:.2f} m)")
+        near = [
+            o for o in reply.objects if np.linalg.norm(np.array(o.centroid_m[:2]) - spot) < 0.12
+        ]
+        if not near:
+            raise StepFailed("the object is not where it was set down")
+        again = min(near, key=lambda o: np.linalg.norm(np.array(o.centroid_m[:2]) - spot))
+        self.images(f"obj{outcome.index}_mask_adjusted", again.top_mask.numpy())
+        self._view(f"obj{outcome.index}_view_adjusted")
         if not self.verify(outcome, again, support):
             raise StepFailed("still not in its default posture after the adjustment")
         return again, support
+
+    def _set_down_turned(self, outcome: ObjectOutcome, plan) -> tuple[np.ndarray, float]:
+        """Turn the held object base-face-down where the hand is (beside the base, clear of
+        the table), carry it over a spot on the table beside the tray, lower it, let go."""
+        cfg = self.config
+        torso = SET_DOWN_TORSO_M
+        x, y, yaw = self.robot.base_pose()
+        tcp, _ = self._tcp(self.robot.joints())
+        here = tcp[:3, 3]
+        # 1. The turn, in place: the TCP stays put, the object swings down below it.
+        turned = plan.turned_pose(
+            yaw, at_xy=here[:2], support_z_m=here[2] - plan.drop_m - plan.set_down_clearance_m
+        )
+        r = self.robot.move_tcp(turned, duration_s=3.0, torso_m=cfg.carry_torso_m)
+        if not r.ok and not (0 < r.position_error_m < 0.03):
+            raise StepFailed(f"turning the object: {r.reason}")
+        fwd = np.array([math.cos(yaw), math.sin(yaw)])
+        left = np.array([-math.sin(yaw), math.cos(yaw)])
+        last = ""
+        for side in (1.0, -1.0):
+            spot = (
+                np.array([x, y]) + SET_DOWN_OFFSET_M[0] * fwd + side * SET_DOWN_OFFSET_M[1] * left
+            )
+            table = self.site.tray_top_z_m
+            # 2. Over the spot with the object's base 8 cm above the table, 3. down onto it.
+            above = plan.turned_pose(yaw, at_xy=spot, support_z_m=table + 0.08)
+            r = self.robot.move_tcp(above, duration_s=3.0, torso_m=torso)
+            if not r.ok and not (0 < r.position_error_m < 0.03):
+                last = r.reason
+                continue
+            down = plan.turned_pose(yaw, at_xy=spot, support_z_m=table)
+            self.robot.move_tcp(down, duration_s=1.5, torso_m=torso)
+            self.robot.gripper(cfg.grasp.max_opening_m, duration_s=0.6)
+            back = down.copy()
+            back[:3, 3] -= 0.10 * down[:3, 0]  # out along the approach axis
+            self.robot.move_tcp(back, duration_s=1.2, torso_m=torso)
+            back[2, 3] += 0.1
+            self.robot.move_tcp(back, duration_s=1.0, torso_m=torso)
+            self._event(outcome.index, Step.ADJUST, "info", f"set down turned, side {side:+.0f}")
+            return spot, side
+        raise StepFailed(f"setting the turned object down: {last}")
 
     def grasp(self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane) -> TopGrasp:
         cfg = self.config
         last = ""
         for attempt in range(cfg.grasp_attempts):
             if attempt:  # look again: the object may have moved under the failed grasp
-                reply = self.robot.objects(cfg.mm_per_px)
+                cx, cy = obj.centroid_m[:2]
+                reply = self.robot.objects(cfg.mm_per_px, roi=(cx, cy, 0.15))
                 if not reply.objects:
                     raise StepFailed(f"object lost after a failed grasp ({last})")
                 c = np.array(obj.centroid_m[:2])
@@ -363,16 +429,20 @@ class TidyupRun:
                 yaw_deg=round(math.degrees(g.yaw_rad), 1),
             )
             if ok:
+                self._held_tcp_height = g.tcp_height_m
                 return g
             self.robot.gripper(cfg.grasp.max_opening_m)
-            self._lift_to(g.position_m, 0.15, self.config.approach_torso_m)
+            self._lift_to(g.position_m, 0.15, None)
         raise StepFailed(f"grasp failed {cfg.grasp_attempts} times: {last}")
 
     def _pick(self, g: TopGrasp, lift_m: float = 0.12) -> tuple[bool, str]:
-        torso = self.config.approach_torso_m
         self.robot.gripper(g.opening_m)
         above = g.position_m + [0, 0, 0.12]
-        r = self.robot.move_tcp(g.tcp_to_world(above), duration_s=3.0, torso_m=torso)
+        # The floor needs the torso down; a table top may need it up: the first that reaches.
+        for torso in (self.config.approach_torso_m, 0.2, 0.38):
+            r = self.robot.move_tcp(g.tcp_to_world(above), duration_s=3.0, torso_m=torso)
+            if r.ok or "no IK solution" not in r.reason:
+                break
         if not r.ok:
             return False, f"pre-grasp: {r.reason}"
         r = self.robot.move_tcp(g.tcp_to_world(), duration_s=1.5, torso_m=torso)
@@ -387,7 +457,7 @@ class TidyupRun:
             return False, "the object slipped out while lifting"
         return True, ""
 
-    def _lift_to(self, xyz: np.ndarray, dz: float, torso: float) -> None:
+    def _lift_to(self, xyz: np.ndarray, dz: float, torso: float | None) -> None:
         tcp, _ = self._tcp(self.robot.joints())
         yaw = math.atan2(tcp[1, 1], tcp[0, 1])
         self.robot.move_tcp(
@@ -397,12 +467,37 @@ class TidyupRun:
     def _tcp(self, q: dict[str, float]):
         return self._arm_chain.fk(q)
 
+    def _set_aside(self) -> None:
+        """A held object that cannot be placed goes down on the table beside the tray."""
+        try:
+            held = self.robot.gripper(0.0, duration_s=0.3)
+            x, y, yaw = self.robot.base_pose()
+            sx, sy, _ = self.site.storage_pose
+            if not held.holding or math.hypot(x - sx, y - sy) > 0.05:
+                return
+            tcp, _ = self._tcp(self.robot.joints())
+            hand_yaw = math.atan2(tcp[1, 1], tcp[0, 1])
+            fwd = np.array([math.cos(yaw), math.sin(yaw)])
+            left = np.array([-math.sin(yaw), math.cos(yaw)])
+            spot = np.array([x, y]) + SET_DOWN_OFFSET_M[0] * fwd + SET_DOWN_OFFSET_M[1] * left
+            # The TCP sits as far above the object's bottom as when it was picked up.
+            drop = self._held_tcp_height or 0.05
+            z = self.site.tray_top_z_m + drop + 0.01
+            for target_z in (z + 0.08, z):
+                self.robot.move_tcp(
+                    top_down_pose([spot[0], spot[1], target_z], hand_yaw),
+                    duration_s=2.0,
+                    torso_m=self.config.carry_torso_m,
+                )
+        except StepFailed:
+            pass
+
     def _retreat_arm(self) -> None:
         try:
             self.robot.gripper(self.config.grasp.max_opening_m)
             q = self.robot.joints()
             tcp, _ = self._tcp(q)
-            self._lift_to(tcp[:3, 3], 0.15, self.config.approach_torso_m)
+            self._lift_to(tcp[:3, 3], 0.15, None)
         except StepFailed:
             pass
 
@@ -420,7 +515,7 @@ class TidyupRun:
         stays clear; it stays over that point of the base while the base drives and turns."""
         cfg = self.config
         x, y, yaw = self.robot.base_pose()
-        carry_z = self.site.tray_top_z_m + 0.05 + cfg.carry_clearance_m + g.tcp_height_m
+        carry_z = self._carry_z(g)
         forward, left = CARRY_OFFSET_M
         c, s = math.cos(yaw), math.sin(yaw)
         tcp, _ = self._tcp(self.robot.joints())
@@ -433,25 +528,63 @@ class TidyupRun:
             if not r.ok:
                 raise StepFailed(f"carry pose: {r.reason}")
 
-    def transport(self, g: TopGrasp) -> None:
-        """Lift high enough to clear the table and the tray, then drive to the storage pose."""
-
+    def _hand_aside(self, side: float = 1.0) -> None:
+        """The empty hand out of the head camera's view of the table: high, to the left
+        (``side`` +1) or right (-1) of the base."""
+        tcp, _ = self._tcp(self.robot.joints())
+        hand_yaw = math.atan2(tcp[1, 1], tcp[0, 1])
         x, y, yaw = self.robot.base_pose()
-        self._carry_pose(g)
-        ox, oy, _ = self.site.overview_pose
-        self.robot.drive(ox, y, yaw, speed_m_s=0.3)
+        forward, left = CARRY_OFFSET_M
+        left *= side
+        c, s = math.cos(yaw), math.sin(yaw)
+        z = self.site.tray_top_z_m + 0.3
+        for target in (
+            tcp[:3, 3] + [0, 0, 0.1],
+            [x + forward * c - left * s, y + forward * s + left * c, z],
+        ):
+            self.robot.move_tcp(
+                top_down_pose(target, hand_yaw), duration_s=2.0, torso_m=self.config.carry_torso_m
+            )
+
+    def transport(self, g: TopGrasp) -> None:
+        """Lift straight up (small steps keep the arm's configuration: no sweep through the
+        other objects), back the base out of the search area, bring the hand to the carry
+        pose, then turn and drive to the storage pose."""
+        cfg = self.config
+        tcp, _ = self._tcp(self.robot.joints())
+        hand_yaw = math.atan2(tcp[1, 1], tcp[0, 1])
+        carry_z = self._carry_z(g)
+        for z in np.linspace(tcp[2, 3], carry_z, 3)[1:]:
+            r = self.robot.move_tcp(
+                top_down_pose([tcp[0, 3], tcp[1, 3], z], hand_yaw),
+                duration_s=1.5,
+                torso_m=cfg.carry_torso_m,
+            )
+            if not r.ok:
+                raise StepFailed(f"lifting: {r.reason}")
+        x, y, yaw = self.robot.base_pose()
         sx, sy, syaw = self.site.storage_pose
+        if math.hypot(x - sx, y - sy) < 0.05:  # picked from the storage table (after adjusting)
+            self._carry_pose(g)
+            return
+        ox, _, _ = self.site.overview_pose
+        self.robot.drive(ox, y, yaw, speed_m_s=0.3)
+        self._carry_pose(g)
         self.robot.drive(ox, y, syaw, speed_m_s=0.3)
         self.robot.drive(sx, sy, syaw, speed_m_s=0.3)
         if not self.robot.gripper(0.0, duration_s=0.3).holding:
             raise StepFailed("the object fell while carrying it")
+
+    def _carry_z(self, g: TopGrasp) -> float:
+        return self.site.tray_top_z_m + 0.05 + self.config.carry_clearance_m + g.tcp_height_m
 
     def tray_state(self, outcome: ObjectOutcome, tag: str = "before") -> TrayReply:
         tx, ty = self.site.tray_center_xy_m
         self.robot.look_at([tx, ty, self.site.tray_top_z_m])
         reply = self.robot.tray(self.site.tray, self.config.mm_per_px)
         self._last_free = reply.free_mask.numpy()
-        self.images(f"obj{outcome.index}_tray_{tag}", reply.free_mask.numpy())
+        self.images(f"obj{outcome.index}_tray_mask_{tag}", reply.free_mask.numpy())
+        self._view(f"obj{outcome.index}_tray_view_{tag}")
         return reply
 
     def pack(

@@ -36,7 +36,9 @@ class GraspError(ValueError):
 class GraspConfig:
     max_opening_m: float = 0.14
     clearance_m: float = 0.02  # opening beyond the width before closing
-    depth_m: float = 0.035  # TCP below the object's top
+    # Fetch: the finger pads reach 31 mm either side of the TCP along the approach; the palm
+    # starts 32 mm behind it. 28 mm below the top keeps the palm off the object.
+    depth_m: float = 0.028  # TCP below the object's top
     min_tcp_height_m: float = 0.025  # TCP above the support (fingertips off the floor/tray)
     min_points: int = 30
 
@@ -125,8 +127,15 @@ class Adjustment:
     lift_m: float  # lift before turning, so the swinging base end clears the floor
     set_down_clearance_m: float = 0.008
 
-    def turned_pose(self, heading_rad: float) -> np.ndarray:
-        """The TCP pose after the turn, approach axis along ``heading_rad`` (the robot's)."""
+    def turned_pose(
+        self,
+        heading_rad: float,
+        at_xy: np.ndarray | None = None,
+        support_z_m: float | None = None,
+    ) -> np.ndarray:
+        """The TCP pose after the turn, approach axis along ``heading_rad`` (the robot's), with
+        the object standing at ``at_xy`` on a support at ``support_z_m`` (default: where it
+        lay)."""
         g = self.grasp.tcp_to_world()
         n = np.array([*self.base_normal_xy, 0.0])
         down = np.array([0.0, 0.0, -1.0])
@@ -138,7 +147,9 @@ class Adjustment:
         q = _axis_angle(np.array([0.0, 0.0, 1.0]), psi) @ q1
         t = np.eye(4)
         t[:3, :3] = q @ g[:3, :3]
-        t[:3, 3] = [*self.center_xy, self.support_z_m + self.drop_m + self.set_down_clearance_m]
+        xy = self.center_xy if at_xy is None else np.asarray(at_xy, float)
+        z = self.support_z_m if support_z_m is None else support_z_m
+        t[:3, 3] = [*xy, z + self.drop_m + self.set_down_clearance_m]
         return t
 
     @property

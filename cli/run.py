@@ -1,0 +1,246 @@
+"""`stowbot run tidyup`: the tidy-up paper's Experiment II on the bus, scored by the evaluator.
+
+It starts the services as separate processes (as `stowbot up` does), runs the orchestrator
+service in this process, and for each trial resets the sim to a seed, runs the flow with a
+Rich progress display, asks the sim for ground truth (the evaluator's only source) and writes
+``runs/<id>/``: events.jsonl, objects.jsonl, PNGs, report.md, summary.json.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict
+from datetime import datetime
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from cli.errors import config_errors, err_console
+from cli.up import _processes, _stop_all, _wait_for_router
+from services.bus import keys
+from services.bus.config import BusConfig, Mode, free_tcp_endpoint
+from services.bus.messages import SimCommand, SimOp, SimStatus, SimTruth, TruthRequest
+from services.bus.rpc import RpcError, call
+from services.common.trays import load_trays
+from services.evaluator.tidyup import fell, score
+from services.sim.spec import load_catalog, load_scene
+from services.tidyup.client import StepFailed
+from services.tidyup.flow import System, TaskEvent, TidyupConfig
+from services.tidyup.record import RunRecord, TrialResult
+from services.tidyup.service import TidyupService
+from services.tidyup.site import site_map
+
+console = Console()
+app = typer.Typer(help="Run the robot's tasks end to end in the sim, scored by the evaluator.")
+
+
+def _truth(session) -> SimTruth:
+    return call(session, keys.SIM_TRUTH, TruthRequest(), SimTruth, timeout_s=60)
+
+
+def _scores(truth: SimTruth, catalog, sizes) -> dict[str, dict]:
+    return {n: {**asdict(s), "success": s.success} for n, s in score(truth, catalog, sizes).items()}
+
+
+def run_tidyup(
+    *,
+    scene: str,
+    seed: int | None,
+    objects: int | None,
+    trials: int,
+    system: System,
+    out: Path,
+    realtime_factor: float,
+    config: TidyupConfig | None = None,
+    quiet: bool = False,
+) -> RunRecord:
+    """The whole run (processes up, trials, report); returns the record."""
+    with config_errors():
+        spec = load_scene(scene)
+        sizes = load_trays()
+    site = site_map(spec)
+    catalog_all = load_catalog().objects
+    catalog = {o.type: catalog_all[o.type] for o in spec.objects}
+    cfg = config or TidyupConfig()
+    cfg.system, cfg.max_objects = system, objects
+    endpoint = free_tcp_endpoint()
+    first_seed = spec.seed if seed is None else seed
+    procs = _processes(endpoint, scene, first_seed, realtime_factor, out / "logs")
+    record = RunRecord(directory=out, system=system.value, scene=spec.name)
+    procs[0].start()
+    svc = None
+    try:
+        session = _wait_for_router(endpoint, 15.0)
+        for p in procs[1:]:
+            p.start()
+        svc = TidyupService(bus=BusConfig(mode=Mode.CLIENT, connect=[endpoint])).start()
+        with console.status("starting the services (the first SAPIEN frame takes a while)"):
+            svc.wait_for_services(180.0)
+        for trial in range(trials):
+            record.trial = trial
+            trial_seed = first_seed + trial
+            if trial:
+                call(
+                    session,
+                    keys.SIM_CONTROL,
+                    SimCommand(op=SimOp.RESET, seed=trial_seed),
+                    SimStatus,
+                    timeout_s=120,
+                )
+            result = _trial(
+                svc, session, record, site, catalog, sizes, cfg, trial, trial_seed, quiet
+            )
+            record.trial_done(result)
+            if result.stopped and "lost" in result.stopped:
+                break
+    finally:
+        if svc is not None:
+            svc.stop()
+        _stop_all(procs)
+        record.close()
+    return record
+
+
+def _trial(svc, session, record, site, catalog, sizes, cfg, trial, seed, quiet) -> TrialResult:
+    t_wall = time.perf_counter()
+    truth0 = _truth(session)
+    before = score(truth0, catalog, sizes)
+    n_total = cfg.max_objects or len(truth0.objects)
+    progress = Progress(
+        SpinnerColumn(),
+        TextColumn("[bold]trial {task.fields[trial]}[/] seed {task.fields[seed]}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} objects"),
+        TextColumn("{task.description}"),
+        TimeElapsedColumn(),
+        console=console,
+        disable=quiet,
+    )
+    stopped = ""
+    with progress:
+        task = progress.add_task("", total=n_total, trial=trial, seed=seed)
+
+        def on_event(e: TaskEvent) -> None:
+            record.event(e)
+            progress.update(task, description=f"object {e.object_index}: {e.step.value} {e.phase}")
+            if e.phase in ("failed", "info") and not quiet:
+                colour = "red" if e.phase == "failed" else "dim"
+                progress.console.print(
+                    f"[{colour}]  obj {e.object_index} {e.step.value}: {e.detail}[/]",
+                    highlight=False,
+                )
+
+        def after_object(o) -> None:
+            record.object_done(o, None)
+            progress.advance(task)
+            mark = "[green]placed[/]" if o.placed else f"[red]skipped[/]: {o.skipped_reason}"
+            if not quiet:
+                progress.console.print(
+                    f"object {o.index} ({o.object_type}): {mark} — {o.sim_s:.1f} s sim, "
+                    f"{o.wall_s:.1f} s wall"
+                )
+
+        sim0 = truth0.sim_time_s
+        try:
+            outcomes = svc.run(
+                f"t{trial}",
+                site,
+                catalog,
+                cfg,
+                on_event=on_event,
+                images=record.image,
+                after_object=after_object,
+            )
+        except StepFailed as exc:
+            outcomes, stopped = [], exc.reason
+        lost = svc._abort_reason()
+        if lost:
+            stopped = lost
+    try:
+        truth1 = _truth(session)
+        scores = _scores(truth1, catalog, sizes)
+        after = score(truth1, catalog, sizes)
+        fallen = fell(before, after)
+        sim_s = truth1.sim_time_s - sim0
+    except RpcError as exc:
+        scores, fallen, sim_s = {}, [], 0.0
+        stopped = stopped or f"no ground truth: {exc}"
+    return TrialResult(
+        trial=trial,
+        seed=seed,
+        outcomes=outcomes,
+        scores=scores,
+        fell=fallen,
+        sim_s=sim_s,
+        wall_s=time.perf_counter() - t_wall,
+        stopped=stopped,
+    )
+
+
+def print_summary(record: RunRecord) -> None:
+    s = record.summary()
+    table = Table(title=f"tidy-up: {record.system} system", title_justify="left")
+    table.add_column("trial")
+    table.add_column("seed")
+    table.add_column("success")
+    table.add_column("placed")
+    table.add_column("sim s")
+    table.add_column("wall s")
+    table.add_column("note")
+    for t in record.trials:
+        placed = sum(o.placed for o in t.outcomes)
+        note = t.stopped or (f"fell: {', '.join(t.fell)}" if t.fell else "")
+        table.add_row(
+            str(t.trial),
+            str(t.seed),
+            f"{t.successes}/{len(t.scores)}",
+            f"{placed}/{len(t.outcomes)}",
+            f"{t.sim_s:.0f}",
+            f"{t.wall_s:.0f}",
+            note,
+        )
+    console.print(table)
+    console.print(
+        f"{s['successes']}/{s['objects']} objects tidied; median sim time per placed object "
+        f"{s['median_sim_s_per_object']:.1f} s (paper: about 60 s)"
+    )
+
+
+@app.command("tidyup")
+def tidyup(
+    scene: Annotated[str, typer.Option(help="Scene name or YAML path.")] = "home_tidyup",
+    objects: Annotated[
+        int | None, typer.Option(min=1, help="Stop after this many objects (default: all).")
+    ] = None,
+    seed: Annotated[
+        int | None, typer.Option(help="First trial's seed (default: the scene's).")
+    ] = None,
+    trials: Annotated[int, typer.Option(min=1, help="Trials, seeds seed, seed+1, ...")] = 1,
+    system: Annotated[System, typer.Option(help="Which system runs.")] = System.PROPOSED,
+    out: Annotated[Path | None, typer.Option(help="Run folder (default runs/<id>).")] = None,
+    realtime_factor: Annotated[
+        float, typer.Option(help="Sim speed target (1 = real time; 0 = as fast as it goes).")
+    ] = 1.0,
+) -> None:
+    """Tidy the search area onto the tray: search, verify, adjust, grasp, pack, place."""
+    run_id = f"tidyup-{system.value}-{datetime.now():%Y%m%d-%H%M%S}"
+    out = out or Path("runs") / run_id
+    try:
+        record = run_tidyup(
+            scene=scene,
+            seed=seed,
+            objects=objects,
+            trials=trials,
+            system=system,
+            out=out,
+            realtime_factor=realtime_factor,
+        )
+    except StepFailed as exc:
+        err_console.print(f"[bold red]error:[/] {exc.reason}; logs in {out / 'logs'}")
+        raise typer.Exit(1) from None
+    print_summary(record)
+    console.print(f"report: {record.directory / 'report.md'}")

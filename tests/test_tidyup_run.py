@@ -1,0 +1,131 @@
+"""The tidy-up flow end to end on the bus, in a real SAPIEN scene with physics.
+
+Services run in this process on one Zenoh session (the sim host on its own thread, as fast as
+it goes); the flow sees them only through the bus, and the evaluator scores from the sim
+host's ground-truth queryable.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from services.arm.service import ArmService
+from services.bus import keys
+from services.bus.config import BusConfig, open_session
+from services.bus.messages import SimTruth, TruthRequest
+from services.bus.rpc import call, serve
+from services.common.trays import load_trays
+from services.evaluator.tidyup import score
+from services.packing.messages import PackReply, PackRequest
+from services.packing.service import PackingService
+from services.perception.service import PerceptionService
+from services.posture.service import PostureService
+from services.sim.host import SimHost, SimHostConfig
+from services.sim.spec import SCENES_DIR, load_catalog, load_scene
+from services.tidyup.flow import Step, TidyupConfig
+from services.tidyup.service import TidyupService
+from services.tidyup.site import site_map
+
+pytestmark = pytest.mark.render
+
+
+def _scene(tmp_path, objects: list[str]):
+    text = (SCENES_DIR / "home_tidyup.yaml").read_text()
+    text = text.replace("width: 640", "width: 320").replace("height: 480", "height: 240")
+    text = text.replace("rate_hz: 2", "rate_hz: 0").replace("non_default_count: 2", "")
+    head, _ = text.split("objects:\n")
+    text = (
+        head + "non_default_count: 0\nobjects:\n" + "".join(f"  - {{type: {t}}}\n" for t in objects)
+    )
+    path = tmp_path / "tidy.yaml"
+    path.write_text(text)
+    return path
+
+
+class Stack:
+    def __init__(self, scene_path, *, packing: bool = True):
+        self.session = open_session(BusConfig())
+        self.host = SimHost(
+            SimHostConfig(scene=str(scene_path), realtime_factor=0.0), session=self.session
+        ).start()
+        self.host.run_in_thread()
+        self.services = [
+            ArmService(session=self.session).start(),
+            PerceptionService(session=self.session).start(),
+            PostureService(session=self.session).start(),
+        ]
+        if packing:
+            self.services.append(PackingService(session=self.session).start())
+        self.tidyup = TidyupService(session=self.session).start()
+        self.spec = load_scene(str(scene_path))
+        catalog = load_catalog().objects
+        self.catalog = {o.type: catalog[o.type] for o in self.spec.objects}
+        self.events = []
+
+    def run(self, **config):
+        self.tidyup.wait_for_services(60)
+        return self.tidyup.run(
+            "test",
+            site_map(self.spec),
+            self.catalog,
+            TidyupConfig(record_views=False, **config),
+            on_event=self.events.append,
+        )
+
+    def truth(self) -> SimTruth:
+        return call(self.session, keys.SIM_TRUTH, TruthRequest(), SimTruth, timeout_s=60)
+
+    def close(self):
+        self.tidyup.stop()
+        for s in self.services:
+            s.stop()
+        self.host.stop()
+        self.session.close()
+
+
+def test_an_upright_can_goes_onto_the_tray(tmp_path) -> None:
+    stack = Stack(_scene(tmp_path, ["tomato_soup_can"]))
+    try:
+        (outcome,) = stack.run()
+        assert outcome.placed, outcome.skipped_reason
+        assert outcome.object_type == "tomato_soup_can"
+        scores = score(stack.truth(), stack.catalog, load_trays())
+        (can,) = scores.values()
+        assert can.success, can  # on the tray, upright, overlapping nothing
+        done = {e.step for e in stack.events if e.phase == "done"}
+        assert {Step.SEARCH, Step.APPROACH, Step.VERIFY, Step.GRASP, Step.TRANSPORT} <= done
+        assert {Step.TRAY, Step.PACK, Step.PLACE, Step.CHECK} <= done
+        assert outcome.observed_error_mm is not None and outcome.observed_error_mm < 30
+    finally:
+        stack.close()
+
+
+def test_an_object_too_wide_to_grasp_is_skipped_with_the_reason(tmp_path) -> None:
+    stack = Stack(_scene(tmp_path, ["bowl"]))
+    try:
+        (outcome,) = stack.run()
+        assert not outcome.placed
+        assert "no grasp" in outcome.skipped_reason and "across" in outcome.skipped_reason
+    finally:
+        stack.close()
+
+
+def test_no_feasible_placement_leaves_the_object_and_the_run_goes_on(tmp_path) -> None:
+    stack = Stack(_scene(tmp_path, ["tomato_soup_can", "coffee_can"]), packing=False)
+    asked = []
+
+    def full_tray(req: PackRequest) -> PackReply:
+        asked.append(req)
+        return PackReply(feasible=False, reason="the tray is full")
+
+    queryable = serve(stack.session, keys.packing_plan(), PackRequest, full_tray)
+    try:
+        outcomes = stack.run()
+        assert len(outcomes) == 2 and len(asked) == 2  # both tried: the run went on
+        for o in outcomes:
+            assert not o.placed and "no feasible placement: the tray is full" in o.skipped_reason
+        scores = score(stack.truth(), stack.catalog, load_trays())
+        assert not any(s.on_tray for s in scores.values())
+    finally:
+        queryable.undeclare()
+        stack.close()

@@ -1,0 +1,41 @@
+"""The orchestrator service notices a killed service through liveliness, within 2 s."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+
+from services.bus.config import BusConfig, Mode, free_tcp_endpoint, open_session
+from services.tidyup.service import TidyupService
+
+
+def test_a_killed_service_is_noticed_within_two_seconds() -> None:
+    endpoint = free_tcp_endpoint()
+    router = open_session(BusConfig(mode=Mode.ROUTER, listen=[endpoint]))
+    child = subprocess.Popen(
+        [sys.executable, "-m", "services.perception", "--connect", endpoint],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    svc = TidyupService(bus=BusConfig(mode=Mode.CLIENT, connect=[endpoint])).start()
+    try:
+        deadline = time.monotonic() + 60
+        while "perception" in svc.missing() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert "perception" not in svc.missing(), "the perception service never came up"
+        svc._current = "object 0: grasp start"  # as during a run
+        assert svc._abort_reason() is None
+        child.send_signal(signal.SIGKILL)  # no goodbye: only the lease can tell
+        killed = time.monotonic()
+        while svc._abort_reason() is None and time.monotonic() - killed < 10:
+            time.sleep(0.02)
+        noticed_s = time.monotonic() - killed
+        assert svc._abort_reason() == "service 'perception' lost (liveliness)"
+        assert noticed_s < 2.0, f"noticed after {noticed_s:.2f} s"
+    finally:
+        child.kill()
+        child.wait()
+        svc.stop()
+        router.close()

@@ -42,8 +42,14 @@ def _truth(session) -> SimTruth:
     return call(session, keys.SIM_TRUTH, TruthRequest(), SimTruth, timeout_s=60)
 
 
-def _scores(truth: SimTruth, catalog, sizes) -> dict[str, dict]:
-    return {n: {**asdict(s), "success": s.success} for n, s in score(truth, catalog, sizes).items()}
+def _scores(truth: SimTruth, catalog, sizes, skip: set[str]) -> dict[str, dict]:
+    """Scores of the objects the run had to tidy (``skip``: those on the tray from the
+    start; they still count for overlaps)."""
+    return {
+        n: {**asdict(s), "success": s.success}
+        for n, s in score(truth, catalog, sizes).items()
+        if n not in skip
+    }
 
 
 def run_tidyup(
@@ -109,7 +115,8 @@ def _trial(svc, session, record, site, catalog, sizes, cfg, trial, seed, quiet) 
     t_wall = time.perf_counter()
     truth0 = _truth(session)
     before = score(truth0, catalog, sizes)
-    n_total = cfg.max_objects or len(truth0.objects)
+    already = {n for n, s in before.items() if s.on_tray}
+    n_total = cfg.max_objects or len(truth0.objects) - len(already)
     progress = Progress(
         SpinnerColumn(),
         TextColumn("[bold]trial {task.fields[trial]}[/] seed {task.fields[seed]}"),
@@ -162,7 +169,7 @@ def _trial(svc, session, record, site, catalog, sizes, cfg, trial, seed, quiet) 
             stopped = lost
     try:
         truth1 = _truth(session)
-        scores = _scores(truth1, catalog, sizes)
+        scores = _scores(truth1, catalog, sizes, already)
         after = score(truth1, catalog, sizes)
         fallen = fell(before, after)
         sim_s = truth1.sim_time_s - sim0

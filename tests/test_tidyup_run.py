@@ -13,7 +13,8 @@ from services.arm.service import ArmService
 from services.bus import keys
 from services.bus.config import BusConfig, open_session
 from services.bus.messages import SimTruth, TruthRequest
-from services.bus.rpc import call, serve
+from services.bus.rpc import call
+from services.bus.service import Service
 from services.common.trays import load_trays
 from services.evaluator.tidyup import score
 from services.packing.messages import PackReply, PackRequest
@@ -87,7 +88,7 @@ def test_an_upright_can_goes_onto_the_tray(tmp_path) -> None:
     stack = Stack(_scene(tmp_path, ["tomato_soup_can"]))
     try:
         (outcome,) = stack.run()
-        assert outcome.placed, outcome.skipped_reason
+        assert outcome.placed, outcome
         assert outcome.object_type == "tomato_soup_can"
         scores = score(stack.truth(), stack.catalog, load_trays())
         (can,) = scores.values()
@@ -114,18 +115,25 @@ def test_no_feasible_placement_leaves_the_object_and_the_run_goes_on(tmp_path) -
     stack = Stack(_scene(tmp_path, ["tomato_soup_can", "coffee_can"]), packing=False)
     asked = []
 
-    def full_tray(req: PackRequest) -> PackReply:
-        asked.append(req)
-        return PackReply(feasible=False, reason="the tray is full")
+    class FullTray(Service):
+        """A packing service that finds no room, whatever it is asked."""
 
-    queryable = serve(stack.session, keys.packing_plan(), PackRequest, full_tray)
+        def on_start(self) -> None:
+            self.serve(keys.packing_plan(), PackRequest, self.plan)
+
+        def plan(self, req: PackRequest) -> PackReply:
+            asked.append(req)
+            return PackReply(feasible=False, reason="the tray is full")
+
+    packing = FullTray("packing", session=stack.session).start()
     try:
         outcomes = stack.run()
-        assert len(outcomes) == 2 and len(asked) == 2  # both tried: the run went on
+        reasons = [(o.object_type, o.skipped_reason) for o in outcomes]
+        assert len(outcomes) == 2 and len(asked) == 2, reasons  # both tried: the run went on
         for o in outcomes:
             assert not o.placed and "no feasible placement: the tray is full" in o.skipped_reason
         scores = score(stack.truth(), stack.catalog, load_trays())
         assert not any(s.on_tray for s in scores.values())
     finally:
-        queryable.undeclare()
+        packing.stop()
         stack.close()

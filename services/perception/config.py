@@ -44,11 +44,14 @@ class DetectionConfig:
     # face off as an object of its own.
     cluster_eps_m: float = 0.04
     cluster_min_samples: int = 8
+    voxel_m: float = 0.005  # DBSCAN runs on occupied voxels of this size (bounded memory)
     # Drop specks: the smallest catalog object (tomato soup can) gives ~150 points at 320x240.
     min_object_points: int = 40
 
     def __post_init__(self) -> None:
-        _positive(min_height_m=self.min_height_m, cluster_eps_m=self.cluster_eps_m)
+        _positive(
+            min_height_m=self.min_height_m, cluster_eps_m=self.cluster_eps_m, voxel_m=self.voxel_m
+        )
         if self.cluster_min_samples < 1 or self.min_object_points < 1:
             raise ValueError("cluster_min_samples and min_object_points must be >= 1")
 

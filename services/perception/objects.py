@@ -57,9 +57,7 @@ def cluster_masks(
     rows, cols = np.nonzero(above)
     if len(rows) < config.min_object_points:
         return []
-    labels = DBSCAN(eps=config.cluster_eps_m, min_samples=config.cluster_min_samples).fit_predict(
-        points[rows, cols]
-    )
+    labels = voxel_dbscan(points[rows, cols], config)
     masks = []
     for label in np.unique(labels[labels >= 0]):
         sel = labels == label
@@ -69,6 +67,27 @@ def cluster_masks(
         mask[rows[sel], cols[sel]] = True
         masks.append((float(cols[sel].mean()), mask))
     return [m for _, m in sorted(masks, key=lambda cm: cm[0])]
+
+
+def voxel_dbscan(points: np.ndarray, config: DetectionConfig) -> np.ndarray:
+    """DBSCAN labels per point, clustered on occupied voxels (``config.voxel_m``).
+
+    DBSCAN keeps every point's eps-neighbourhood in memory: a close-up surface (the robot's
+    own arm in front of the camera, a table top) gives ~10^5 points with ~10^3 neighbours
+    each, gigabytes. Voxels bound the neighbourhoods by geometry instead of pixel density;
+    each voxel counts with its number of points (DBSCAN's sample weights), so density and
+    ``cluster_min_samples`` keep their meaning in points."""
+    keys = np.floor(points / config.voxel_m).astype(np.int64)
+    _, first, inverse, counts = np.unique(
+        keys, axis=0, return_index=True, return_inverse=True, return_counts=True
+    )
+    centres = (keys[first] + 0.5) * config.voxel_m
+    voxel_labels = (
+        DBSCAN(eps=config.cluster_eps_m, min_samples=config.cluster_min_samples)
+        .fit(centres, sample_weight=counts)
+        .labels_
+    )
+    return voxel_labels[inverse.ravel()]
 
 
 @dataclass(kw_only=True)

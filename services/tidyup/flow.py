@@ -502,13 +502,11 @@ class TidyupRun:
             pass
 
     def _stow_for_driving(self) -> None:
-        """Arm up and in before the base drives with nothing in the hand."""
+        """The empty hand up and beside the base (out of the head camera's view) before the
+        base drives; the stowed arm stays as it is."""
         if self.robot.model.is_tucked(self.robot.joints()):
             return
-        x, y, yaw = self.robot.base_pose()
-        c, s = math.cos(yaw), math.sin(yaw)
-        ahead = np.array([x + 0.45 * c, y + 0.45 * s, 0.75])
-        self.robot.move_tcp(top_down_pose(ahead, yaw + math.pi / 2), duration_s=2.0, torso_m=0.3)
+        self._hand_aside()
 
     def _carry_pose(self, g: TopGrasp) -> None:
         """Hand high and to the left of the base, where the head camera's view of the tray

@@ -141,8 +141,22 @@ def _trial(svc, session, record, site, catalog, sizes, cfg, trial, seed, quiet) 
                     highlight=False,
                 )
 
+        fallen: list[str] = []
+        last = {"scores": before}
+
         def after_object(o) -> None:
-            record.object_done(o, None)
+            # The evaluator after each object: did this placement knock anything over?
+            try:
+                now = score(_truth(session), catalog, sizes)
+            except RpcError:
+                now = None
+            if now is not None:
+                knocked = [n for n in fell(last["scores"], now) if n not in fallen]
+                fallen.extend(knocked)
+                last["scores"] = now
+                record.object_done(o, {"knocked_over": knocked})
+            else:
+                record.object_done(o, None)
             progress.advance(task)
             mark = "[green]placed[/]" if o.placed else f"[red]skipped[/]: {o.skipped_reason}"
             if not quiet:
@@ -170,11 +184,9 @@ def _trial(svc, session, record, site, catalog, sizes, cfg, trial, seed, quiet) 
     try:
         truth1 = _truth(session)
         scores = _scores(truth1, catalog, sizes, already)
-        after = score(truth1, catalog, sizes)
-        fallen = fell(before, after)
         sim_s = truth1.sim_time_s - sim0
     except RpcError as exc:
-        scores, fallen, sim_s = {}, [], 0.0
+        scores, sim_s = {}, 0.0
         stopped = stopped or f"no ground truth: {exc}"
     return TrialResult(
         trial=trial,

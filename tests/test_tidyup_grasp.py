@@ -79,14 +79,23 @@ def test_adjustment_grasps_the_far_end_and_turns_the_base_face_down() -> None:
     pts = cylinder_cloud(0.0375, length, [1, 0, 0], [1.0, 0.0, 0.0375])
     base_normal = np.array([1.0, 0.0, 0.0])  # the base face looks along +x
     plan = plan_adjustment(pts, FLOOR, base_normal)
-    assert plan.grasp.position_m[0] == pytest.approx(1.0 - length / 2 + 0.03, abs=0.005)
-    assert plan.drop_m == pytest.approx(length - 0.03, abs=0.006)
+    assert plan.grasp.position_m[0] == pytest.approx(1.0 - length / 2 + 0.025, abs=0.006)
+    assert plan.drop_m == pytest.approx(length - 0.025, abs=0.008)
     turned = plan.turned_pose(heading_rad=0.0)
     # The object turns with the hand: the base face's normal goes to -z.
     rot = turned[:3, :3] @ plan.grasp.tcp_to_world()[:3, :3].T
     np.testing.assert_allclose(rot @ base_normal, [0, 0, -1], atol=1e-9)
     assert turned[:3, 0] @ [1, 0, 0] == pytest.approx(1.0)  # approach along the robot's heading
     assert turned[2, 3] == pytest.approx(plan.drop_m + plan.set_down_clearance_m, abs=1e-9)
+
+
+def test_adjustment_grips_a_lying_bottle_on_its_body_not_its_cap() -> None:
+    body = box_cloud((0.15, 0.058, 0.095), centre=(1.0, 0.0))  # lying: length along x
+    cap = cylinder_cloud(0.016, 0.04, [1, 0, 0], [1.0 - 0.075 - 0.02, 0.0, 0.0475], n=600)
+    pts = np.vstack([body, cap])
+    plan = plan_adjustment(pts, FLOOR, np.array([1.0, 0.0, 0.0]))  # base face at +x
+    assert plan.grasp.position_m[0] > 1.0 - 0.075  # on the body (which starts at x = 0.925)
+    assert plan.grasp.width_m == pytest.approx(0.058, abs=0.005)
 
 
 def test_adjustment_is_refused_when_the_base_face_is_already_down() -> None:

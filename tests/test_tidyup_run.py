@@ -44,17 +44,18 @@ def _scene(tmp_path, objects: list[str]):
 
 
 class Stack:
-    def __init__(self, scene_path, *, packing: bool = True):
+    def __init__(self, scene_path, *, packing: bool = True, arm: bool = True):
         self.session = open_session(BusConfig())
         self.host = SimHost(
             SimHostConfig(scene=str(scene_path), realtime_factor=0.0), session=self.session
         ).start()
         self.host.run_in_thread()
         self.services = [
-            ArmService(session=self.session).start(),
             PerceptionService(session=self.session).start(),
             PostureService(session=self.session).start(),
         ]
+        if arm:
+            self.services.append(ArmService(session=self.session).start())
         if packing:
             self.services.append(PackingService(session=self.session).start())
         self.tidyup = TidyupService(session=self.session).start()
@@ -136,4 +137,37 @@ def test_no_feasible_placement_leaves_the_object_and_the_run_goes_on(tmp_path) -
         assert not any(s.on_tray for s in scores.values())
     finally:
         packing.stop()
+        stack.close()
+
+
+def test_a_failed_grasp_is_retried_then_the_object_is_skipped(tmp_path) -> None:
+    from services.arm.messages import ArmReply, GripperCommand, PoseGoal
+    from services.bus.messages import Ack
+
+    closes = []
+
+    class SlipperyArm(Service):
+        """Moves report success, the fingers never hold anything."""
+
+        def on_start(self) -> None:
+            self.serve(keys.arm_skill("move_pose"), PoseGoal, lambda g: ArmReply(ok=True))
+            self.serve(keys.arm_skill("gripper"), GripperCommand, self.gripper)
+            self.serve(keys.arm_skill("stop"), Ack, lambda a: ArmReply(ok=True))
+
+        def gripper(self, cmd: GripperCommand) -> ArmReply:
+            if cmd.opening_m == 0.0:
+                closes.append(cmd)
+            return ArmReply(ok=True, opening_m=cmd.opening_m, holding=False)
+
+    stack = Stack(_scene(tmp_path, ["tomato_soup_can"]), arm=False)
+    arm = SlipperyArm("arm", session=stack.session).start()
+    try:
+        (outcome,) = stack.run(grasp_attempts=2)
+        assert not outcome.placed
+        assert outcome.skipped_reason.startswith("grasp failed 2 times: fingers closed empty")
+        grasp_infos = [e for e in stack.events if e.step is Step.GRASP and e.phase == "info"]
+        assert [e.detail.split(":")[0] for e in grasp_infos] == ["attempt 1", "attempt 2"]
+        assert len(closes) >= 2
+    finally:
+        arm.stop()
         stack.close()

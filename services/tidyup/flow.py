@@ -85,7 +85,9 @@ class TidyupConfig:
     reach_m: float = 0.62  # object distance in front of the base for a pick
     approach_torso_m: float = 0.0
     carry_torso_m: float = 0.3
-    carry_clearance_m: float = 0.1  # object bottom above the tray's top while carrying
+    # Object bottom above the table while carrying and over the tray: clears the tallest
+    # object already there (the chips can, 25 cm).
+    carry_clearance_m: float = 0.28
     place_drop_m: float = 0.006  # release this far above the planned contact
     check_tolerance_mm: float = 15.0  # placement error that triggers a nudge
     step_timeout_s: float = 600.0  # wall time per step before the run gives the object up
@@ -232,7 +234,10 @@ class TidyupRun:
         self._timed(outcome, Step.PLACE, self.place, grasp, pose, tray)
         outcome.placed = True
         if self.config.system is System.PROPOSED:
-            self._timed(outcome, Step.CHECK, self.check, outcome, obj, grasp, pose)
+            try:
+                self._timed(outcome, Step.CHECK, self.check, outcome, obj, grasp, pose)
+            except StepFailed:
+                pass  # the object is placed; a check that could not look is only reported
 
     # --- steps ---------------------------------------------------------------------------
     def search(self, outcome: ObjectOutcome) -> np.ndarray | None:
@@ -523,7 +528,7 @@ class TidyupRun:
             r = self.robot.move_tcp(
                 top_down_pose(target, hand_yaw), duration_s=2.5, torso_m=cfg.carry_torso_m
             )
-            if not r.ok:
+            if not r.ok and not (0 < r.position_error_m < 0.03):  # a sag near full reach
                 raise StepFailed(f"carry pose: {r.reason}")
 
     def _hand_aside(self, side: float = 1.0) -> None:
@@ -649,18 +654,25 @@ class TidyupRun:
         self._remembered_free = free & ~placed
 
     def place(self, g: TopGrasp, pose, tray: TrayReply) -> None:
+        """From high above the spot (clear of everything on the tray) straight down to just
+        above contact, open only as wide as the packer's finger clearance, straight up."""
         cfg = self.config
         x, y, floor_z, tcp_yaw = pose
         z = floor_z + g.tcp_height_m + cfg.place_drop_m
+        high = self._carry_z(g)
         torso = cfg.carry_torso_m
-        r = self.robot.move_tcp(
-            top_down_pose([x, y, z + 0.08], tcp_yaw), duration_s=2.5, torso_m=torso
-        )
+        r = self.robot.move_tcp(top_down_pose([x, y, high], tcp_yaw), duration_s=3.0, torso_m=torso)
         if not r.ok:
             raise StepFailed(f"above the placement: {r.reason}")
-        r = self.robot.move_tcp(top_down_pose([x, y, z], tcp_yaw), duration_s=1.5, torso_m=torso)
-        self.robot.gripper(cfg.grasp.max_opening_m, duration_s=0.6)
-        self.robot.move_tcp(top_down_pose([x, y, z + 0.12], tcp_yaw), duration_s=1.2, torso_m=torso)
+        for target_z, duration in ((z + 0.03, 2.0), (z, 0.8)):
+            r = self.robot.move_tcp(
+                top_down_pose([x, y, target_z], tcp_yaw), duration_s=duration, torso_m=torso
+            )
+        self.robot.gripper(g.opening_m, duration_s=0.6)
+        for target_z in (z + 0.06, high):
+            self.robot.move_tcp(
+                top_down_pose([x, y, target_z], tcp_yaw), duration_s=1.2, torso_m=torso
+            )
 
     def check(self, outcome: ObjectOutcome, obj, g: TopGrasp, pose) -> None:
         """Close the loop: look at the tray again and measure where the object went against

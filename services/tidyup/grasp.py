@@ -167,7 +167,7 @@ def plan_adjustment(
     support: Plane,
     base_normal: np.ndarray,
     config: GraspConfig | None = None,
-    end_margin_m: float = 0.03,
+    end_margin_m: float = 0.025,
 ) -> Adjustment:
     cfg = config or GraspConfig()
     pts = np.asarray(points_world, float)
@@ -183,7 +183,15 @@ def plan_adjustment(
     if width + cfg.clearance_m > cfg.max_opening_m:
         raise GraspError(f"object is {width * 1000:.0f} mm across: wider than the gripper opens")
     length = hi - lo
-    grip_along = lo + min(end_margin_m, length / 2)  # near the end away from the base face
+    # Near the end away from the base face, but on the object's full width: a bottle's cap
+    # (narrow) is skipped, the fingers close on its body.
+    start = lo
+    for b in np.arange(lo, hi, 0.01):
+        sel = (along >= b) & (along < b + 0.01)
+        if sel.sum() >= 5 and np.ptp(across[sel]) >= 0.8 * width:
+            start = float(b)
+            break
+    grip_along = min(start + end_margin_m, lo + length / 2)
     xy = grip_along * n_xy + 0.5 * (a_lo + a_hi) * perp
     heights = support.height_m(pts)
     top = float(np.percentile(heights, 98))

@@ -664,14 +664,17 @@ class TidyupRun:
         r = self.robot.move_tcp(top_down_pose([x, y, high], tcp_yaw), duration_s=3.0, torso_m=torso)
         if not r.ok:
             raise StepFailed(f"above the placement: {r.reason}")
-        for target_z, duration in ((z + 0.03, 2.0), (z, 0.8)):
-            r = self.robot.move_tcp(
-                top_down_pose([x, y, target_z], tcp_yaw), duration_s=duration, torso_m=torso
+        # Straight down: short joint-space segments keep the held object on the vertical
+        # (one long segment swings it on a curve into its neighbours or the rim).
+        steps = max(2, math.ceil((high - z) / 0.05))
+        for target_z in np.linspace(high, z, steps + 1)[1:]:
+            self.robot.move_tcp(
+                top_down_pose([x, y, target_z], tcp_yaw), duration_s=0.5, torso_m=torso
             )
         self.robot.gripper(g.opening_m, duration_s=0.6)
-        for target_z in (z + 0.06, high):
+        for target_z in np.linspace(z, high, steps + 1)[1:]:
             self.robot.move_tcp(
-                top_down_pose([x, y, target_z], tcp_yaw), duration_s=1.2, torso_m=torso
+                top_down_pose([x, y, target_z], tcp_yaw), duration_s=0.4, torso_m=torso
             )
 
     def check(self, outcome: ObjectOutcome, obj, g: TopGrasp, pose) -> None:

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from services.arm.kinematics import Chain
+from services.arm.messages import ArmReply
 from services.bus.codec import NDArray
 from services.packing.algorithm import fit_tray_transform, tray_to_world
 from services.packing.messages import PackRequest
@@ -524,12 +525,23 @@ class TidyupRun:
         tcp, _ = self._tcp(self.robot.joints())
         hand_yaw = math.atan2(tcp[1, 1], tcp[0, 1])
         above = tcp[:3, 3] + [0, 0, max(0.0, carry_z - tcp[2, 3])]
-        for target in (above, [x + forward * c - left * s, y + forward * s + left * c, carry_z]):
+
+        def reached(target) -> tuple[bool, ArmReply]:
             r = self.robot.move_tcp(
                 top_down_pose(target, hand_yaw), duration_s=2.5, torso_m=cfg.carry_torso_m
             )
-            if not r.ok and not (0 < r.position_error_m < 0.03):  # a sag near full reach
-                raise StepFailed(f"carry pose: {r.reason}")
+            return r.ok or 0 < r.position_error_m < 0.03, r  # (a sag near full reach is fine)
+
+        ok, r = reached(above)
+        if not ok:
+            raise StepFailed(f"carry pose: {r.reason}")
+        for side in (1.0, -1.0):  # the left side; the right one if the arm meets something
+            lat = side * left
+            ok, r = reached([x + forward * c - lat * s, y + forward * s + lat * c, carry_z])
+            if ok:
+                return
+            reached(above)
+        raise StepFailed(f"carry pose: {r.reason}")
 
     def _hand_aside(self, side: float = 1.0) -> None:
         """The empty hand out of the head camera's view of the table: high, to the left
@@ -617,7 +629,7 @@ class TidyupRun:
                 mm_per_px=mm,
                 grasp_px=grasp_px,
                 grasp_axis_rad=float(-g.yaw_rad),
-                gripper_opening_mm=float(g.opening_m * 1000),
+                gripper_opening_mm=float(self._release_opening(g) * 1000),
                 tray_corners_world_m=tray.corners_world_m,
             )
         )
@@ -653,6 +665,11 @@ class TidyupRun:
         )
         self._remembered_free = free & ~placed
 
+    def _release_opening(self, g: TopGrasp) -> float:
+        """How wide the fingers open to let go on the tray (the packer keeps this clear):
+        1 cm more each side than when grasping, so no finger drags the object up."""
+        return min(self.config.grasp.max_opening_m, g.opening_m + 0.02)
+
     def place(self, g: TopGrasp, pose, tray: TrayReply) -> None:
         """From high above the spot (clear of everything on the tray) straight down to just
         above contact, open only as wide as the packer's finger clearance, straight up."""
@@ -671,7 +688,7 @@ class TidyupRun:
             self.robot.move_tcp(
                 top_down_pose([x, y, target_z], tcp_yaw), duration_s=0.5, torso_m=torso
             )
-        self.robot.gripper(g.opening_m, duration_s=0.6)
+        self.robot.gripper(self._release_opening(g), duration_s=0.8)
         for target_z in np.linspace(z, high, steps + 1)[1:]:
             self.robot.move_tcp(
                 top_down_pose([x, y, target_z], tcp_yaw), duration_s=0.4, torso_m=torso

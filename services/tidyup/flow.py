@@ -2,19 +2,19 @@
 
 Per object: SEARCH (overview, detect, identify) -> APPROACH (drive to it, look again) ->
 VERIFY (posture: geometry + CLIP) -> ADJUST (when not default: grasp, turn the base face
-down, put back, verify again) -> GRASP (top grasp from depth + mask, retries) -> TRANSPORT
-(to the storage table) -> TRAY (markerless corners, live tray mask) -> PACK (non-overlapping
-convolution) -> PLACE (lower to contact, release, retreat) -> CHECK (re-observe the tray,
-compare with the plan) -> next. Every step has a timeout; each step's start and end is an
-event (:class:`TaskEvent`) given to ``emit`` (the service publishes them on the bus, the run
-record writes them as JSON lines).
+down, stand it on the storage table, look again, verify again) -> GRASP (top grasp from
+depth + mask, retries) -> TRANSPORT (to the storage table) -> TRAY (markerless corners, live
+tray mask) -> PACK (non-overlapping convolution) -> PLACE (from above, straight down,
+release, retreat) -> CHECK (re-observe the tray, compare with the plan) -> next. Every step
+has a timeout; each step's start and end is an event (:class:`TaskEvent`) given to ``emit``
+(the service publishes them on the bus, the run record writes them as JSON lines).
 
 ``system`` selects the paper's comparison:
 
 - ``proposed``: all of the above;
 - ``previous``: no posture check or adjustment, and packing against the tray mask it keeps
-  itself (the empty tray, updated with the masks it planned) instead of the live tray state,
-  with each object's mask as first seen;
+  itself (all free at the start, then the footprints it planned stamped in) instead of the
+  live tray state, with each object's mask as first seen;
 - ``fixed-point``: no posture check, no packing: every object goes to the tray's centre.
 """
 

@@ -51,8 +51,8 @@ class RunRecord:
 
     def __post_init__(self) -> None:
         self.directory.mkdir(parents=True, exist_ok=True)
-        self._events = (self.directory / "events.jsonl").open("a")
-        self._objects = (self.directory / "objects.jsonl").open("a")
+        self._events = (self.directory / "events.jsonl").open("w")  # a new run, a new record
+        self._objects = (self.directory / "objects.jsonl").open("w")
         self.trial = 0
 
     def event(self, e: TaskEvent) -> None:

@@ -178,7 +178,7 @@ def _trial(svc, session, record, site, catalog, sizes, cfg, trial, seed, quiet) 
             )
         except StepFailed as exc:
             outcomes, stopped = [], exc.reason
-        lost = svc._abort_reason()
+        lost = svc.lost_reason()
         if lost:
             stopped = lost
     try:

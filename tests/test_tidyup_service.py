@@ -26,13 +26,13 @@ def test_a_killed_service_is_noticed_within_two_seconds() -> None:
             time.sleep(0.1)
         assert "perception" not in svc.missing(), "the perception service never came up"
         svc._current = "object 0: grasp start"  # as during a run
-        assert svc._abort_reason() is None
+        assert svc.lost_reason() is None
         child.send_signal(signal.SIGKILL)  # no goodbye: only the lease can tell
         killed = time.monotonic()
-        while svc._abort_reason() is None and time.monotonic() - killed < 10:
+        while svc.lost_reason() is None and time.monotonic() - killed < 10:
             time.sleep(0.02)
         noticed_s = time.monotonic() - killed
-        assert svc._abort_reason() == "service 'perception' lost (liveliness)"
+        assert svc.lost_reason() == "service 'perception' lost (liveliness)"
         assert noticed_s < 2.0, f"noticed after {noticed_s:.2f} s"
     finally:
         child.kill()

@@ -5,9 +5,11 @@ VERIFY (posture: geometry + CLIP) -> ADJUST (when not default: grasp, turn the b
 down, stand it on the storage table, look again, verify again) -> GRASP (top grasp from
 depth + mask, retries) -> TRANSPORT (to the storage table) -> TRAY (markerless corners, live
 tray mask) -> PACK (non-overlapping convolution) -> PLACE (from above, straight down,
-release, retreat) -> CHECK (re-observe the tray, compare with the plan) -> next. Every step
-has a timeout; each step's start and end is an event (:class:`TaskEvent`) given to ``emit``
-(the service publishes them on the bus, the run record writes them as JSON lines).
+release, retreat) -> CHECK (re-observe the tray, compare with the plan) -> next. Every bus
+call has a timeout, and a step that took longer than ``step_timeout_s`` gives the object up
+once it returns (it is not cut off half way). Each step's start and end is an event
+(:class:`TaskEvent`) given to ``emit`` (the service publishes them on the bus, the run
+record writes them as JSON lines).
 
 ``system`` selects the paper's comparison:
 
@@ -33,7 +35,7 @@ from services.arm.messages import ArmReply
 from services.bus.codec import NDArray
 from services.packing.algorithm import fit_tray_transform, tray_to_world
 from services.packing.messages import PackRequest
-from services.perception.messages import ObjectsReply, PerceivedObject, TrayReply
+from services.perception.messages import PerceivedObject, TrayReply
 from services.perception.pointcloud import Plane
 from services.posture.geometric import GeometricVerifier, identify
 from services.posture.messages import BaseFaceRequest, PostureRequest
@@ -118,6 +120,15 @@ class ObjectOutcome:
     step_sim_s: dict[str, float] = field(default_factory=dict)
     planned_xy_yaw: tuple[float, float, float] | None = None  # world
     observed_error_mm: float | None = None
+
+
+def nearest(objects: list[PerceivedObject], xy) -> PerceivedObject:
+    """The perceived object whose centroid is nearest ``xy`` (world x, y)."""
+    return min(objects, key=lambda o: float(np.linalg.norm(np.array(o.centroid_m[:2]) - xy)))
+
+
+def distance_xy(obj: PerceivedObject, xy) -> float:
+    return float(np.linalg.norm(np.array(obj.centroid_m[:2]) - xy))
 
 
 class TidyupRun:
@@ -223,7 +234,7 @@ class TidyupRun:
         return True
 
     def _handle(self, outcome: ObjectOutcome, target_xy: np.ndarray) -> None:
-        obj, support, _ = self._timed(outcome, Step.APPROACH, self.approach, outcome, target_xy)
+        obj, support = self._timed(outcome, Step.APPROACH, self.approach, outcome, target_xy)
         if self.config.system is System.PROPOSED:
             if not self._timed(outcome, Step.VERIFY, self.verify, outcome, obj, support):
                 obj, support = self._timed(outcome, Step.ADJUST, self.adjust, outcome, obj, support)
@@ -263,8 +274,7 @@ class TidyupRun:
         )
         if not candidates:
             return None
-        nearest = min(candidates, key=lambda o: np.linalg.norm(np.array(o.centroid_m[:2]) - base))
-        return np.array(nearest.centroid_m[:2])
+        return np.array(nearest(candidates, base).centroid_m[:2])
 
     def _view(self, name: str) -> None:
         if self.config.record_views:
@@ -276,7 +286,7 @@ class TidyupRun:
 
     def approach(
         self, outcome: ObjectOutcome, target_xy: np.ndarray
-    ) -> tuple[PerceivedObject, Plane, ObjectsReply]:
+    ) -> tuple[PerceivedObject, Plane]:
         """Drive so the object is ``reach_m`` ahead, look at it, perceive it again close up."""
         x, y = target_xy
         self.robot.drive(x - self.config.reach_m, y, 0.0)
@@ -284,10 +294,8 @@ class TidyupRun:
         reply = self.robot.objects(self.config.mm_per_px)
         if not reply.objects:
             raise StepFailed("nothing seen at the object's place")
-        obj = min(
-            reply.objects, key=lambda o: np.linalg.norm(np.array(o.centroid_m[:2]) - target_xy)
-        )
-        if np.linalg.norm(np.array(obj.centroid_m[:2]) - target_xy) > 0.1:
+        obj = nearest(reply.objects, target_xy)
+        if distance_xy(obj, target_xy) > 0.1:
             raise StepFailed("the object is not where the overview saw it")
         support = Plane(normal=np.array(reply.support_normal), offset_m=reply.support_offset_m)
         ident = identify(self.geometric, obj.points_world.numpy(), support, self.catalog)
@@ -301,7 +309,7 @@ class TidyupRun:
         )
         self.images(f"obj{outcome.index}_mask", obj.top_mask.numpy())
         self._view(f"obj{outcome.index}_view")
-        return obj, support, reply
+        return obj, support
 
     def verify(self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane) -> bool:
         reply = self.robot.posture(
@@ -355,12 +363,8 @@ class TidyupRun:
         table_h = float(support.height_m(np.array([spot[0], spot[1], 0.0])))
         if abs(table_h + self.site.tray_top_z_m) > 0.03:  # the plane passes ~table_z above 0
             raise StepFailed(f"the table was not found as the support (plane {table_h:.2f} m)")
-        near = [
-            o for o in reply.objects if np.linalg.norm(np.array(o.centroid_m[:2]) - spot) < 0.12
-        ]
-        if not near:
+        if not reply.objects or distance_xy(again := nearest(reply.objects, spot), spot) >= 0.12:
             raise StepFailed("the object is not where it was set down")
-        again = min(near, key=lambda o: np.linalg.norm(np.array(o.centroid_m[:2]) - spot))
         self.images(f"obj{outcome.index}_mask_adjusted", again.top_mask.numpy())
         self._view(f"obj{outcome.index}_view_adjusted")
         if not self.verify(outcome, again, support):
@@ -372,8 +376,8 @@ class TidyupRun:
         the table), carry it over a spot on the table beside the tray, lower it, let go."""
         cfg = self.config
         torso = SET_DOWN_TORSO_M
-        x, y, yaw = self.robot.base_pose()
-        tcp, _ = self._tcp(self.robot.joints())
+        _, _, yaw = self.robot.base_pose()
+        tcp, _ = self._hand()
         here = tcp[:3, 3]
         # 1. The turn, in place: the TCP stays put, the object swings down below it.
         turned = plan.turned_pose(
@@ -382,13 +386,9 @@ class TidyupRun:
         r = self.robot.move_tcp(turned, duration_s=3.0, torso_m=cfg.carry_torso_m)
         if not r.ok and not (0 < r.position_error_m < 0.03):
             raise StepFailed(f"turning the object: {r.reason}")
-        fwd = np.array([math.cos(yaw), math.sin(yaw)])
-        left = np.array([-math.sin(yaw), math.cos(yaw)])
         last = ""
         for side in (1.0, -1.0):
-            spot = (
-                np.array([x, y]) + SET_DOWN_OFFSET_M[0] * fwd + side * SET_DOWN_OFFSET_M[1] * left
-            )
+            spot = self._beside_base(SET_DOWN_OFFSET_M[0], side * SET_DOWN_OFFSET_M[1])
             table = self.site.tray_top_z_m
             # 2. Over the spot with the object's base 8 cm above the table, 3. down onto it.
             above = plan.turned_pose(yaw, at_xy=spot, support_z_m=table + 0.08)
@@ -417,10 +417,7 @@ class TidyupRun:
                 reply = self.robot.objects(cfg.mm_per_px, roi=(cx, cy, 0.15))
                 if not reply.objects:
                     raise StepFailed(f"object lost after a failed grasp ({last})")
-                c = np.array(obj.centroid_m[:2])
-                obj = min(
-                    reply.objects, key=lambda o: np.linalg.norm(np.array(o.centroid_m[:2]) - c)
-                )
+                obj = nearest(reply.objects, (cx, cy))
             try:
                 g = plan_top_grasp(obj.points_world.numpy(), support, cfg.grasp)
             except GraspError as exc:
@@ -464,8 +461,7 @@ class TidyupRun:
         return True, ""
 
     def _lift_to(self, xyz: np.ndarray, dz: float, torso: float | None) -> None:
-        tcp, _ = self._tcp(self.robot.joints())
-        yaw = math.atan2(tcp[1, 1], tcp[0, 1])
+        _, yaw = self._hand()
         self.robot.move_tcp(
             top_down_pose(np.asarray(xyz) + [0, 0, dz], yaw), duration_s=1.5, torso_m=torso
         )
@@ -473,19 +469,30 @@ class TidyupRun:
     def _tcp(self, q: dict[str, float]):
         return self._arm_chain.fk(q)
 
+    def _hand(self) -> tuple[np.ndarray, float]:
+        """The TCP pose now (URDF FK of the joint state) and its yaw (closing-axis heading)."""
+        tcp, _ = self._tcp(self.robot.joints())
+        return tcp, math.atan2(tcp[1, 1], tcp[0, 1])
+
+    def _beside_base(self, forward_m: float, left_m: float) -> np.ndarray:
+        """A point given in the base frame (ahead, to the left), in world x, y."""
+        x, y, yaw = self.robot.base_pose()
+        c, s = math.cos(yaw), math.sin(yaw)
+        return np.array([x + forward_m * c - left_m * s, y + forward_m * s + left_m * c])
+
+    def _at_storage(self) -> bool:
+        x, y, _ = self.robot.base_pose()
+        sx, sy, _ = self.site.storage_pose
+        return math.hypot(x - sx, y - sy) < 0.05
+
     def _set_aside(self) -> None:
         """A held object that cannot be placed goes down on the table beside the tray."""
         try:
             held = self.robot.gripper(0.0, duration_s=0.3)
-            x, y, yaw = self.robot.base_pose()
-            sx, sy, _ = self.site.storage_pose
-            if not held.holding or math.hypot(x - sx, y - sy) > 0.05:
+            if not held.holding or not self._at_storage():
                 return
-            tcp, _ = self._tcp(self.robot.joints())
-            hand_yaw = math.atan2(tcp[1, 1], tcp[0, 1])
-            fwd = np.array([math.cos(yaw), math.sin(yaw)])
-            left = np.array([-math.sin(yaw), math.cos(yaw)])
-            spot = np.array([x, y]) + SET_DOWN_OFFSET_M[0] * fwd + SET_DOWN_OFFSET_M[1] * left
+            _, hand_yaw = self._hand()
+            spot = self._beside_base(*SET_DOWN_OFFSET_M)
             # The TCP sits as far above the object's bottom as when it was picked up.
             drop = self._held_tcp_height or 0.05
             z = self.site.tray_top_z_m + drop + 0.01
@@ -518,12 +525,9 @@ class TidyupRun:
         """Hand high and to the left of the base, where the head camera's view of the tray
         stays clear; it stays over that point of the base while the base drives and turns."""
         cfg = self.config
-        x, y, yaw = self.robot.base_pose()
         carry_z = self._carry_z(g)
         forward, left = CARRY_OFFSET_M
-        c, s = math.cos(yaw), math.sin(yaw)
-        tcp, _ = self._tcp(self.robot.joints())
-        hand_yaw = math.atan2(tcp[1, 1], tcp[0, 1])
+        tcp, hand_yaw = self._hand()
         above = tcp[:3, 3] + [0, 0, max(0.0, carry_z - tcp[2, 3])]
 
         def reached(target) -> tuple[bool, ArmReply]:
@@ -536,8 +540,7 @@ class TidyupRun:
         if not ok:
             raise StepFailed(f"carry pose: {r.reason}")
         for side in (1.0, -1.0):  # the left side; the right one if the arm meets something
-            lat = side * left
-            ok, r = reached([x + forward * c - lat * s, y + forward * s + lat * c, carry_z])
+            ok, r = reached([*self._beside_base(forward, side * left), carry_z])
             if ok:
                 return
             reached(above)
@@ -546,17 +549,10 @@ class TidyupRun:
     def _hand_aside(self, side: float = 1.0) -> None:
         """The empty hand out of the head camera's view of the table: high, to the left
         (``side`` +1) or right (-1) of the base."""
-        tcp, _ = self._tcp(self.robot.joints())
-        hand_yaw = math.atan2(tcp[1, 1], tcp[0, 1])
-        x, y, yaw = self.robot.base_pose()
+        tcp, hand_yaw = self._hand()
         forward, left = CARRY_OFFSET_M
-        left *= side
-        c, s = math.cos(yaw), math.sin(yaw)
         z = self.site.tray_top_z_m + 0.3
-        for target in (
-            tcp[:3, 3] + [0, 0, 0.1],
-            [x + forward * c - left * s, y + forward * s + left * c, z],
-        ):
+        for target in (tcp[:3, 3] + [0, 0, 0.1], [*self._beside_base(forward, side * left), z]):
             self.robot.move_tcp(
                 top_down_pose(target, hand_yaw), duration_s=2.0, torso_m=self.config.carry_torso_m
             )
@@ -566,8 +562,7 @@ class TidyupRun:
         other objects), back the base out of the search area, bring the hand to the carry
         pose, then turn and drive to the storage pose."""
         cfg = self.config
-        tcp, _ = self._tcp(self.robot.joints())
-        hand_yaw = math.atan2(tcp[1, 1], tcp[0, 1])
+        tcp, hand_yaw = self._hand()
         carry_z = self._carry_z(g)
         for z in np.linspace(tcp[2, 3], carry_z, 3)[1:]:
             r = self.robot.move_tcp(
@@ -577,11 +572,11 @@ class TidyupRun:
             )
             if not r.ok:
                 raise StepFailed(f"lifting: {r.reason}")
-        x, y, yaw = self.robot.base_pose()
-        sx, sy, syaw = self.site.storage_pose
-        if math.hypot(x - sx, y - sy) < 0.05:  # picked from the storage table (after adjusting)
+        if self._at_storage():  # picked from the storage table (after adjusting)
             self._carry_pose(g)
             return
+        x, y, yaw = self.robot.base_pose()
+        sx, sy, syaw = self.site.storage_pose
         ox, _, _ = self.site.overview_pose
         self.robot.drive(ox, y, yaw, speed_m_s=0.3)
         self._carry_pose(g)
@@ -647,14 +642,14 @@ class TidyupRun:
             f"{math.degrees(reply.yaw_rad):.0f} deg ({reply.plan_ms:.0f} ms)",
         )
         if self.config.system is System.PREVIOUS:
-            self._remember_placement(reply, obj, free, g)
+            self._remember_placement(reply, obj, free, grasp_px)
         return reply.world_x_m, reply.world_y_m, floor_z, tcp_yaw
 
-    def _remember_placement(self, reply, obj: PerceivedObject, free: np.ndarray, g) -> None:
+    def _remember_placement(
+        self, reply, obj: PerceivedObject, free: np.ndarray, grasp_px: tuple[float, float]
+    ) -> None:
         """The previous system's bookkeeping: stamp the planned footprint into its own mask."""
         mm = self.config.mm_per_px
-        ox, oy = obj.top_mask_origin_xy_m
-        grasp_px = ((g.position_m[0] - ox) * 1000 / mm, (oy - g.position_m[1]) * 1000 / mm)
         placed = stamp_footprint(
             free.shape,
             obj.top_mask.numpy(),

@@ -62,7 +62,7 @@ class TidyupService(Service):
             f"{prefix}/*", self._on_liveliness, history=True
         )
         self.robot_client = RobotClient(self.session, robot=self.robot)
-        self.robot_client.abort_check = self._abort_reason
+        self.robot_client.abort_check = self.lost_reason
 
     def on_stop(self) -> None:
         if self.robot_client is not None:
@@ -95,7 +95,7 @@ class TidyupService(Service):
         except StepFailed as exc:
             log.warning("could not stop the arm: %s", exc.reason)
 
-    def _abort_reason(self) -> str | None:
+    def lost_reason(self) -> str | None:
         return None if self._lost is None else f"service {self._lost!r} lost (liveliness)"
 
     def missing(self) -> list[str]:

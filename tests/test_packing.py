@@ -252,6 +252,79 @@ def test_fingers_keep_clear_of_neighbours() -> None:
     assert not (placement.clearance & ~free).any()
 
 
+PALM = GripperSpec(
+    opening_mm=40, finger_width_mm=10, finger_thickness_mm=8, palm_length_mm=90, palm_width_mm=50
+)
+
+
+def palm_cells(placement, grasp_axis_rad: float, gripper: GripperSpec, shape) -> np.ndarray:
+    """Tray cells under the palm rectangle at the placement (centre sampling)."""
+    rows, cols = np.mgrid[: shape[0], : shape[1]]
+    turn = grasp_axis_rad + placement.yaw_rad
+    dx, dy = cols - placement.x_px, rows - placement.y_px
+    along = dx * math.cos(turn) + dy * math.sin(turn)
+    across = -dx * math.sin(turn) + dy * math.cos(turn)
+    return (np.abs(along) <= gripper.palm_length_mm / 2) & (
+        np.abs(across) <= gripper.palm_width_mm / 2
+    )
+
+
+def tall_neighbour_tray() -> tuple[np.ndarray, np.ndarray]:
+    """A 200 x 120 mm tray with a tall box along the top wall; its free cells and the high ones."""
+    free = np.ones((120, 200), bool)
+    free[:30, 40:160] = False
+    return free, ~free
+
+
+def test_palm_keeps_off_taller_neighbours_only() -> None:
+    """Packed into the top-left corner, a can's palm would reach over the tall box beside it.
+    Marked high, the box pushes the palm (and so the can) away; not marked, it does not."""
+    free, high = tall_neighbour_tray()
+    can = disc(30)
+    low = plan_placement(free, can, gripper=PALM, grasp_axis_rad=math.pi / 2)
+    assert low.feasible
+    assert (palm_cells(low, math.pi / 2, PALM, free.shape) & high).any()  # would hit if tall
+    tall = plan_placement(free, can, gripper=PALM, grasp_axis_rad=math.pi / 2, high_mask=high)
+    assert tall.feasible
+    assert not (tall.footprint & ~free).any()
+    assert not (palm_cells(tall, math.pi / 2, PALM, free.shape) & high).any()
+
+
+@pytest.mark.parametrize("search", list(SearchMode), ids=str)
+def test_palm_constraint_matches_the_direct_search(search: SearchMode) -> None:
+    free, high = tall_neighbour_tray()
+    free[80:, 150:] = False  # a low object: the palm may pass over it
+    obj = l_shape()[::2, ::2]
+    config = PackingConfig(search=search, rotation_step_deg=30, margin_mm=2)
+    args = dict(gripper=PALM, grasp_axis_rad=0.3, high_mask=high, config=config)
+    fft = plan_placement(free, obj, **args)
+    direct = plan_placement_direct(free, obj, **args)
+    assert fft.feasible and direct.feasible
+    assert fft.score == pytest.approx(direct.score, abs=0.01 if search is not EXACT else 1e-6)
+    if search is EXACT:
+        assert (fft.x_px, fft.y_px, fft.yaw_rad) == (direct.x_px, direct.y_px, direct.yaw_rad)
+
+
+def test_palm_over_tall_objects_everywhere_is_infeasible_with_the_reason() -> None:
+    free = np.ones((100, 100), bool)
+    free[:, :20] = free[:, 80:] = False  # tall walls of objects left and right
+    high = ~free
+    palm = GripperSpec(
+        opening_mm=20, finger_width_mm=5, finger_thickness_mm=2, palm_length_mm=99, palm_width_mm=99
+    )
+    placement = plan_placement(free, disc(20), gripper=palm, high_mask=high)
+    assert not placement.feasible
+    assert "palm over taller objects" in placement.reason
+    assert plan_placement(free, disc(20), gripper=palm).feasible
+
+
+def test_bad_palm_is_rejected() -> None:
+    with pytest.raises(ValueError, match="palm"):
+        GripperSpec(palm_length_mm=80)
+    with pytest.raises(ValueError, match="palm_width_mm"):
+        GripperSpec(palm_length_mm=80, palm_width_mm=-1)
+
+
 # --- symmetry -----------------------------------------------------------------------------------
 
 

@@ -180,13 +180,21 @@ def test_tray_mask_marks_both_objects_occupied(occupied_views, occupied_tray_fra
     world_xy = truth.tray_to_world_xy(grid.cell_centres_xy().reshape(-1, 2))
     free = state.free.sample(state.world_to_tray_xy(world_xy)).reshape(grid.mask.shape)
     taken_by_any = np.zeros_like(free)
-    for name in ("tray_can", "tray_block"):
+    heights = state.height_mm[~state.free.mask]
+    assert heights.min() > 0 and (state.height_mm[state.free.mask] == 0).all()
+    for name, height_mm in (("tray_can", 101.0), ("tray_block", 60.0)):
         polygons = [
             truth.world_to_tray_xy(p) for p in true_footprint_polygons(occupied_views.world, name)
         ]
         footprint = rasterize(polygons, grid)
         assert (~free[footprint]).mean() > 0.8, name
         taken_by_any |= footprint
+        # The height map over the object's own cells (perceived grid, near the truth's centre).
+        seen = state.free.sample(state.world_to_tray_xy(world_xy[footprint.ravel()]))
+        cells = state.free.to_px(state.world_to_tray_xy(world_xy[footprint.ravel()][~seen]))
+        cr = np.round(cells).astype(int)
+        measured = state.height_mm[cr[:, 1], cr[:, 0]]
+        assert abs(float(np.median(measured)) - height_mm) < 8.0, (name, np.median(measured))
     assert free[~taken_by_any].mean() > 0.95
 
 

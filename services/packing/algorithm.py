@@ -19,7 +19,10 @@ Feasibility
     gripper, its clearance band (``GripperSpec``: the region the fingers sweep while opening,
     rotated with the object), dilated by the same margin, must not cover occupied cells. The band
     *may overhang the tray walls*: the fingers hold the object near its top, far above the 15 mm
-    rim, while other objects are as tall as the fingers' reach.
+    rim, while other objects are as tall as the fingers' reach. With a palm (``GripperSpec``
+    palm sizes) and a ``high`` mask (cells whose objects rise above the palm's lower face when
+    the object touches down), the palm rectangle, dilated by ``palm_margin_mm``, must miss the
+    high cells: it is counted by a second correlation added to the first.
     For every translation the overlap count of the kernels with occupied cells comes from an FFT
     correlation (``scipy.fft`` real FFTs, batched over rotations, tray transforms computed once per
     request); a count below 0.5 is zero (counts are integers). The body-inside-the-tray test is a
@@ -96,6 +99,7 @@ class KernelPart(IntFlag):
     BODY = 1  # object dilated by the margin: inside the tray and on free cells
     UNION = 2  # body | gripper band dilated by the margin: on free cells (may overhang walls)
     RING = 4  # contact ring just outside the margin (most-contact scoring)
+    HAND = 8  # the palm dilated by its own margin: not on ``high`` cells (may overhang walls)
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -178,6 +182,7 @@ class _Level:
     flags: np.ndarray  # kernel bit flags at this resolution (coarse: OR-pooled, conservative)
     bound_flags: np.ndarray | None  # coarse only: cells certainly covered (optimistic kernel)
     occ_fft: np.ndarray  # objects only; zeros beyond the tray (the band may overhang the walls)
+    high_fft: np.ndarray | None  # objects above the palm's lower face (None: none, or no palm)
     wall_fft: np.ndarray | None  # objects and walls (ones beyond the tray), for contact
 
 
@@ -229,8 +234,29 @@ def _dilate(mask: np.ndarray, radius_px: int) -> np.ndarray:
 def _band_corners_px(
     centre_xy: tuple[float, float], axis_rad: float, gripper: GripperSpec, mm_per_px: float
 ) -> np.ndarray:
-    half_len = (gripper.opening_mm / 2 + gripper.finger_thickness_mm) / mm_per_px
-    half_wid = gripper.finger_width_mm / 2 / mm_per_px
+    """The fingers' band: (opening + 2 thickness) along the axis, finger width across."""
+    length = gripper.opening_mm + 2 * gripper.finger_thickness_mm
+    return _rectangle_px(centre_xy, axis_rad, length, gripper.finger_width_mm, mm_per_px)
+
+
+def _palm_corners_px(
+    centre_xy: tuple[float, float], axis_rad: float, gripper: GripperSpec, mm_per_px: float
+) -> np.ndarray:
+    assert gripper.palm_length_mm is not None and gripper.palm_width_mm is not None
+    return _rectangle_px(
+        centre_xy, axis_rad, gripper.palm_length_mm, gripper.palm_width_mm, mm_per_px
+    )
+
+
+def _rectangle_px(
+    centre_xy: tuple[float, float],
+    axis_rad: float,
+    length_mm: float,
+    width_mm: float,
+    mm_per_px: float,
+) -> np.ndarray:
+    half_len = length_mm / 2 / mm_per_px
+    half_wid = width_mm / 2 / mm_per_px
     along = np.array([math.cos(axis_rad), math.sin(axis_rad)])
     across = np.array([-along[1], along[0]])
     c = np.asarray(centre_xy)
@@ -345,9 +371,13 @@ def build_kernels(
     # The canvas centre lies in the object's hull, so it is inside the tray when the body is.
     (cx, cy), _ = cv2.minEnclosingCircle(points.astype(np.float32))
     ox, oy = round(cx), round(cy)  # the object-mask pixel at the canvas centre
+    palm = gripper is not None and gripper.has_palm
     if gripper is not None:
         band_xy = _band_corners_px((gx, gy), grasp_axis_rad, gripper, config.mm_per_px)
         points = np.vstack([points, band_xy])
+    if palm:
+        palm_xy = _palm_corners_px((gx, gy), grasp_axis_rad, gripper, config.mm_per_px)
+        points = np.vstack([points, palm_xy])
     radius = math.ceil(np.hypot(points[:, 0] - ox, points[:, 1] - oy).max()) + reach + 2
     side = 2 * radius + 1
     reference = (radius + gx - ox, radius + gy - oy)
@@ -358,17 +388,27 @@ def build_kernels(
     if gripper is not None:
         corners = _band_corners_px(reference, grasp_axis_rad, gripper, config.mm_per_px)
         band0 = _fill_polygon((side, side), corners)
+    palm0 = np.zeros_like(obj0)
+    if palm:
+        palm0 = _fill_polygon(
+            (side, side), _palm_corners_px(reference, grasp_axis_rad, gripper, config.mm_per_px)
+        )
     body0 = _dilate(obj0, margin)
     union0 = body0 | _dilate(band0, margin)
     ring0 = _dilate(obj0, reach) & (1 - union0)
-    parts = (body0, KernelPart.BODY), (union0, KernelPart.UNION), (ring0, KernelPart.RING)
+    parts = (
+        (body0, KernelPart.BODY),
+        (union0, KernelPart.UNION),
+        (ring0, KernelPart.RING),
+        (_dilate(palm0, config.palm_margin_px), KernelPart.HAND),
+    )
     exact = np.bitwise_or.reduce([plane * np.uint8(part) for plane, part in parts])
     square = np.ones((3, 3), np.uint8)
     grown = np.bitwise_or.reduce(
         [cv2.dilate(plane * np.uint8(part), square) for plane, part in parts]
     )
 
-    symmetry = detect_symmetry((obj0 | band0) > 0, iou_threshold=config.symmetry_iou)
+    symmetry = detect_symmetry((obj0 | band0 | palm0) > 0, iou_threshold=config.symmetry_iou)
     yaws = rotation_yaws_rad(config.rotation_step_deg, symmetry)
     flags = np.empty((yaws.size, side, side), np.uint8)
     centre = (float(radius), float(radius))
@@ -376,7 +416,7 @@ def build_kernels(
         quarter = abs(math.remainder(float(yaw), math.pi / 2)) < 1e-9
         _rotate(exact if quarter else grown, centre, float(yaw), cv2.INTER_NEAREST, out=flags[i])
     body_box = _boxes(flags, KernelPart.BODY) - radius
-    reach_box = _boxes(flags, KernelPart.UNION | KernelPart.RING) - radius
+    reach_box = _boxes(flags, KernelPart.UNION | KernelPart.RING | KernelPart.HAND) - radius
     return FootprintKernels(
         yaws_rad=yaws,
         symmetry=symmetry,
@@ -489,18 +529,30 @@ def _correlate(
     return sfft.irfft2(spectrum, s=level.fft_shape, workers=config.fft_workers)
 
 
+def _overlap(level: _Level, flags: np.ndarray, config: PackingConfig) -> np.ndarray:
+    """Collision counts of kernel flags (n, side, side): body and band on occupied cells, plus
+    the palm on high cells."""
+    overlap = _correlate(level.occ_fft, (flags & KernelPart.UNION) != 0, level, config)
+    if level.high_fft is not None:
+        overlap += _correlate(level.high_fft, (flags & KernelPart.HAND) != 0, level, config)
+    return overlap
+
+
 def _make_level(
     occupied: np.ndarray,
     kernels: FootprintKernels,
     factor: int,
     config: PackingConfig,
     window: tuple[int, int, int, int] | None = None,
+    high: np.ndarray | None = None,
 ) -> _Level:
     """The tray's FFTs (once per request and level) and the kernels at ``factor``.
 
     ``window`` (full resolution only) limits the canvas-centre positions searched to rows
     [r0, r1] and columns [c0, c1]; the tray is cropped to what the kernels can reach from there.
+    ``high`` (same shape as ``occupied``) are the cells the palm must miss.
     """
+    use_high = high is not None and high.any() and bool((kernels.flags & KernelPart.HAND).any())
     h, w = occupied.shape
     over_rows, over_cols = kernels.overhang_px
     radius = kernels.radius_px
@@ -510,11 +562,13 @@ def _make_level(
         g0, g1 = max(0, r0 - radius), min(h, r1 + radius + 1)
         k0, k1 = max(0, c0 - radius), min(w, c1 + radius + 1)
         grid = wall_grid = occupied[g0:g1, k0:k1]  # kernels reach no cell beyond the crop
+        high_grid = high[g0:g1, k0:k1] if use_high else None
         flags, bound_flags, centre = kernels.flags, None, radius
         rows, cols, origin = np.arange(r0, r1 + 1), np.arange(c0, c1 + 1), (r0 - g0, c0 - k0)
     else:
         grid = _max_pool(occupied, factor, pad_value=False)
         wall_grid = _max_pool(occupied, factor, pad_value=True)
+        high_grid = _max_pool(high, factor, pad_value=False) if use_high else None
         flags = _max_pool(kernels.flags, factor, pad_value=0)
         bound_flags = _and_pool(kernels.flags, factor)
         centre, phase = radius // factor, radius % factor
@@ -537,6 +591,11 @@ def _make_level(
         flags=flags,
         bound_flags=bound_flags,
         occ_fft=_grid_fft(grid, fft_shape, False, config.fft_workers),
+        high_fft=(
+            _grid_fft(high_grid, fft_shape, False, config.fft_workers)
+            if high_grid is not None
+            else None
+        ),
         wall_fft=_grid_fft(wall_grid, fft_shape, True, config.fft_workers) if contact else None,
     )
 
@@ -621,7 +680,7 @@ def _search(
     for start in range(0, ids.size, chunk):
         sel = ids[start : start + chunk]
         flags = level.flags[sel]
-        overlap = _correlate(level.occ_fft, (flags & KernelPart.UNION) != 0, level, config)
+        overlap = _overlap(level, flags, config)
         contact = None
         if level.wall_fft is not None:
             ring = (flags & KernelPart.RING) != 0
@@ -660,8 +719,7 @@ def _upper_bounds(
     ids = np.arange(n)
     for start in range(0, n, _ROTATION_CHUNK * f**2):
         sel = ids[start : start + _ROTATION_CHUNK * f**2]
-        certain = (level.bound_flags[sel] & KernelPart.UNION) != 0
-        overlap = _correlate(level.occ_fft, certain, level, config)[:, t][:, :, u]
+        overlap = _overlap(level, level.bound_flags[sel], config)[:, t][:, :, u]
         box = kernels.body_box[sel]
         lo, hi = np.maximum(rows, 0), np.minimum(rows + f - 1, h - 1)
         fit_rows = np.maximum(lo, -box[:, 0, None]) <= np.minimum(hi, h - 1 - box[:, 1, None])
@@ -707,6 +765,7 @@ def _refine(
     bounds: np.ndarray,
     windows: np.ndarray,
     config: PackingConfig,
+    high: np.ndarray | None = None,
 ) -> list[tuple[float, int, int, int]]:
     """Full-resolution candidates around the coarse result.
 
@@ -725,7 +784,7 @@ def _refine(
                 max(col - reach, 0),
                 min(col + reach, shape[1] - 1),
             )
-            level = _make_level(occupied, kernels, 1, config, window)
+            level = _make_level(occupied, kernels, 1, config, window, high)
             refined += _search(level, kernels, [rotation], shape, config)
         return refined
     ids = _refine_ids(hits, bounds, config)
@@ -739,19 +798,31 @@ def _refine(
         int(box[:, 2].min()),
         int(box[:, 3].max()),
     )
-    return _search(_make_level(occupied, kernels, 1, config, window), kernels, ids, shape, config)
+    level = _make_level(occupied, kernels, 1, config, window, high)
+    return _search(level, kernels, ids, shape, config)
 
 
 def collides(
-    occupied: np.ndarray, kernels: FootprintKernels, rotation: int, row: int, col: int
+    occupied: np.ndarray,
+    kernels: FootprintKernels,
+    rotation: int,
+    row: int,
+    col: int,
+    high: np.ndarray | None = None,
 ) -> bool:
-    """Exact boolean check: body outside the tray, or body/band on an occupied cell."""
+    """Exact boolean check: body outside the tray, body/band on an occupied cell, or the palm
+    on a high cell."""
     h, w = occupied.shape
     r0, r1, c0, c1 = (int(v) for v in kernels.body_box[rotation])
     if row + r0 < 0 or row + r1 >= h or col + c0 < 0 or col + c1 >= w:
         return True
     union = kernels.planes(KernelPart.UNION, [rotation])[0]
-    return bool((_paste(union, kernels.radius_px, row, col, (h, w)) & occupied).any())
+    if (_paste(union, kernels.radius_px, row, col, (h, w)) & occupied).any():
+        return True
+    if high is None:
+        return False
+    hand = kernels.planes(KernelPart.HAND, [rotation])[0]
+    return bool((_paste(hand, kernels.radius_px, row, col, (h, w)) & high).any())
 
 
 def _paste(
@@ -768,25 +839,34 @@ def _paste(
 
 
 def first_verified(
-    occupied: np.ndarray, kernels: FootprintKernels, candidates: list[tuple[float, int, int, int]]
+    occupied: np.ndarray,
+    kernels: FootprintKernels,
+    candidates: list[tuple[float, int, int, int]],
+    high: np.ndarray | None = None,
 ) -> tuple[float, int, int, int] | None:
     """The first candidate that passes the exact boolean check."""
     for cand in candidates:
-        if not collides(occupied, kernels, cand[1], cand[2], cand[3]):
+        if not collides(occupied, kernels, cand[1], cand[2], cand[3], high):
             return cand
     return None
 
 
 def search_placement(
-    occupied: np.ndarray, kernels: FootprintKernels, config: PackingConfig
+    occupied: np.ndarray,
+    kernels: FootprintKernels,
+    config: PackingConfig,
+    high: np.ndarray | None = None,
 ) -> tuple[float, int, int, int] | None:
     """Best verified (score, rotation index, row, col) of ``kernels`` on ``occupied``, or None.
 
-    (row, col) is where the canvas centre pixel lands in the tray mask.
+    (row, col) is where the canvas centre pixel lands in the tray mask. ``high``: the cells
+    the palm must miss (see the module docstring).
     """
     n = len(kernels.yaws_rad)
+    if high is not None and high.shape != occupied.shape:
+        raise ValueError(f"high mask {high.shape} must match the tray mask {occupied.shape}")
     if config.search is SearchMode.COARSE_TO_FINE and config.coarse_factor > 1:
-        coarse = _make_level(occupied, kernels, config.coarse_factor, config)
+        coarse = _make_level(occupied, kernels, config.coarse_factor, config, high=high)
         hits = _search(coarse, kernels, range(n), occupied.shape, config)
         incumbent = hits[0][0] if hits else -np.inf
         if config.scoring is ScoringRule.MOST_CONTACT:
@@ -794,13 +874,14 @@ def search_placement(
         bounds, windows = _upper_bounds(coarse, kernels, occupied.shape, config, incumbent)
         if not np.isfinite(bounds).any():
             return None  # no coarse block can hold it: proven infeasible
-        refined = _refine(occupied, kernels, hits, bounds, windows, config)
-        found = first_verified(occupied, kernels, sorted(refined + hits, key=lambda c: -c[0]))
+        refined = _refine(occupied, kernels, hits, bounds, windows, config, high)
+        ranked = sorted(refined + hits, key=lambda c: -c[0])
+        found = first_verified(occupied, kernels, ranked, high)
         if found is not None:
             return found
-    fine = _make_level(occupied, kernels, 1, config)
+    fine = _make_level(occupied, kernels, 1, config, high=high)
     return first_verified(
-        occupied, kernels, _search(fine, kernels, range(n), occupied.shape, config)
+        occupied, kernels, _search(fine, kernels, range(n), occupied.shape, config), high
     )
 
 
@@ -814,10 +895,16 @@ def plan_placement(
     grasp_px: tuple[float, float] | None = None,
     grasp_axis_rad: float = 0.0,
     gripper: GripperSpec | None = None,
+    high_mask: np.ndarray | None = None,
     config: PackingConfig = PackingConfig(),
 ) -> Placement:
-    """Where to put ``object_mask`` on the tray whose free cells are ``free_mask``."""
+    """Where to put ``object_mask`` on the tray whose free cells are ``free_mask``.
+
+    ``high_mask`` (bool, the tray's shape): cells taken by objects taller than the palm's
+    lower face at touch-down; the gripper's palm must miss them (needs a palm in ``gripper``).
+    """
     free = _as_mask(free_mask, "free_mask")
+    high = None if high_mask is None else _as_mask(high_mask, "high_mask")
     kernels = build_kernels(
         object_mask,
         grasp_px=grasp_px,
@@ -825,9 +912,9 @@ def plan_placement(
         gripper=gripper,
         config=config,
     )
-    found = search_placement(~free, kernels, config)
+    found = search_placement(~free, kernels, config, high)
     if found is None:
-        return infeasible_placement(free, kernels, gripper, config)
+        return infeasible_placement(free, kernels, gripper, config, high)
     score, rotation, row, col = found
     return placement_at(
         kernels, rotation, row, col, free.shape, score=score, mm_per_px=config.mm_per_px
@@ -870,7 +957,11 @@ def placement_at(
 
 
 def infeasible_placement(
-    free: np.ndarray, kernels: FootprintKernels, gripper: GripperSpec | None, config: PackingConfig
+    free: np.ndarray,
+    kernels: FootprintKernels,
+    gripper: GripperSpec | None,
+    config: PackingConfig,
+    high: np.ndarray | None = None,
 ) -> Placement:
     """``feasible=False`` with the reason: too big for the tray, no room, or the gripper."""
     h, w = free.shape
@@ -887,7 +978,9 @@ def infeasible_placement(
     elif gripper is not None and _fits_without_gripper(free, kernels, config):
         reason = (
             f"{what} fits, but the gripper clearance ({gripper.opening_mm:g} mm opening, "
-            f"{gripper.finger_width_mm:g} mm wide fingers) hits other objects in {rotations}"
+            f"{gripper.finger_width_mm:g} mm wide fingers"
+            + (", palm over taller objects" if high is not None and gripper.has_palm else "")
+            + f") hits other objects in {rotations}"
         )
     else:
         reason = f"no free space for {what} in {rotations} (tray {free.mean():.0%} free)"
@@ -911,7 +1004,8 @@ def _fits_without_gripper(
     free: np.ndarray, kernels: FootprintKernels, config: PackingConfig
 ) -> bool:
     body = kernels.flags & KernelPart.BODY
-    bare = replace(kernels, flags=(kernels.flags & ~KernelPart.UNION) | body * KernelPart.UNION)
+    without = ~np.uint8(KernelPart.UNION | KernelPart.HAND)
+    bare = replace(kernels, flags=(kernels.flags & without) | body * KernelPart.UNION)
     return search_placement(~free, bare, replace(config, search=SearchMode.EXACT)) is not None
 
 

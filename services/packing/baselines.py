@@ -108,7 +108,10 @@ def direct_overlap_counts(
 
 
 def direct_search(
-    occupied: np.ndarray, kernels: FootprintKernels, config: PackingConfig
+    occupied: np.ndarray,
+    kernels: FootprintKernels,
+    config: PackingConfig,
+    high: np.ndarray | None = None,
 ) -> tuple[float, int, int, int] | None:
     """Best verified (score, rotation index, row, col), every rotation, no FFT."""
     h, w = occupied.shape
@@ -117,6 +120,9 @@ def direct_search(
     for j in range(len(kernels.yaws_rad)):
         union = kernels.planes(KernelPart.UNION, [j])[0]
         overlap = direct_overlap_counts(occupied, union, kernels.radius_px, outside=False)
+        if high is not None:
+            hand = kernels.planes(KernelPart.HAND, [j])[0]
+            overlap += direct_overlap_counts(high, hand, kernels.radius_px, outside=False)
         contact = None
         if config.scoring is ScoringRule.MOST_CONTACT:
             ring = kernels.planes(KernelPart.RING, [j])[0]
@@ -127,7 +133,7 @@ def direct_search(
             overlap[None], contact, ids, rows, cols, kernels, (h, w), config
         )
     candidates.sort(key=lambda cand: -cand[0])
-    return first_verified(occupied, kernels, candidates)
+    return first_verified(occupied, kernels, candidates, high)
 
 
 def plan_placement_direct(
@@ -137,10 +143,12 @@ def plan_placement_direct(
     grasp_px: tuple[float, float] | None = None,
     grasp_axis_rad: float = 0.0,
     gripper: GripperSpec | None = None,
+    high_mask: np.ndarray | None = None,
     config: PackingConfig = PackingConfig(),
 ) -> Placement:
     """``plan_placement`` with the direct (non-FFT) search over the same rotations."""
     free = np.asarray(free_mask, bool)
+    high = None if high_mask is None else np.asarray(high_mask, bool)
     kernels = build_kernels(
         object_mask,
         grasp_px=grasp_px,
@@ -148,9 +156,9 @@ def plan_placement_direct(
         gripper=gripper,
         config=config,
     )
-    found = direct_search(~free, kernels, config)
+    found = direct_search(~free, kernels, config, high)
     if found is None:
-        return infeasible_placement(free, kernels, gripper, config)
+        return infeasible_placement(free, kernels, gripper, config, high)
     score, rotation, row, col = found
     return placement_at(
         kernels, rotation, row, col, free.shape, score=score, mm_per_px=config.mm_per_px

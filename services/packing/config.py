@@ -50,17 +50,38 @@ class GripperSpec:
     ``opening_mm + 2 * finger_thickness_mm`` long (along the axis) and ``finger_width_mm`` wide,
     centred on the grasp point; that band is the clearance region that must not land on other
     objects. The default opening is the tidy-up paper's HSR (~135 mm).
+
+    The palm above the fingers is a ``palm_length_mm`` (along the axis) x ``palm_width_mm``
+    rectangle, also centred on the grasp point. It comes down to just above the held object, so
+    it only has to miss objects *taller than its lower face* (the planner's ``high`` cells);
+    ``None`` leaves it out.
     """
 
     opening_mm: float = 135.0
     finger_width_mm: float = 20.0
     finger_thickness_mm: float = 10.0
+    palm_length_mm: float | None = None
+    palm_width_mm: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("opening_mm", "finger_width_mm", "finger_thickness_mm"):
+        for name in (
+            "opening_mm",
+            "finger_width_mm",
+            "finger_thickness_mm",
+            "palm_length_mm",
+            "palm_width_mm",
+        ):
             value = getattr(self, name)
+            if value is None and name.startswith("palm"):
+                continue
             if not (math.isfinite(value) and 0 < value <= 1000):
                 raise ValueError(f"gripper {name} must be in (0, 1000] mm, got {value}")
+        if (self.palm_length_mm is None) != (self.palm_width_mm is None):
+            raise ValueError("give both palm_length_mm and palm_width_mm, or neither")
+
+    @property
+    def has_palm(self) -> bool:
+        return self.palm_length_mm is not None
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -70,6 +91,9 @@ class PackingConfig:
     mm_per_px: float = 1.0
     rotation_step_deg: float = 5.0
     margin_mm: float = 5.0
+    # The palm's margin to taller objects: it is big and rigid, and both its own placement's
+    # error and the neighbour's (each a few mm) close the gap.
+    palm_margin_mm: float = 15.0
     scoring: ScoringRule = ScoringRule.BOTTOM_LEFT
     anchor: Corner = Corner.TOP_LEFT
     # Bottom-left cost = depth extent + width_weight * width extent (both from the anchor corner).
@@ -97,6 +121,8 @@ class PackingConfig:
             )
         if not (0 <= self.margin_mm <= 100):
             raise ValueError(f"margin_mm must be in [0, 100], got {self.margin_mm}")
+        if not (0 <= self.palm_margin_mm <= 100):
+            raise ValueError(f"palm_margin_mm must be in [0, 100], got {self.palm_margin_mm}")
         if not (0 <= self.width_weight <= 10):
             raise ValueError(f"width_weight must be in [0, 10], got {self.width_weight}")
         if not (0 < self.contact_ring_mm <= 50):
@@ -125,6 +151,10 @@ class PackingConfig:
     @property
     def margin_px(self) -> int:
         return math.ceil(self.margin_mm / self.mm_per_px - 1e-9)
+
+    @property
+    def palm_margin_px(self) -> int:
+        return math.ceil(self.palm_margin_mm / self.mm_per_px - 1e-9)
 
     @property
     def coarse_factor(self) -> int:

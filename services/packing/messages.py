@@ -13,6 +13,12 @@ class PackRequest(Message):
     grasp_px: tuple[float, float] | None = None  # grasp point in object-mask pixels (x, y)
     grasp_axis_rad: float = 0.0  # direction the fingers close along, in mask coordinates
     gripper_opening_mm: float | None = None  # None: no finger clearance region
+    # The palm (length along the closing axis, width across) and how high its lower face is
+    # above the tray floor when the object touches down; with ``height_mm`` it must miss the
+    # cells whose objects reach above that.
+    palm_mm: tuple[float, float] | None = None
+    palm_floor_height_mm: float | None = None
+    height_mm: NDArray | None = None  # float32 [H, W]: how high what is on each cell reaches
     tray_corners_world_m: NDArray | None = None  # float64 [4, 3] TL, TR, BL, BR (for a world pose)
 
     def __post_init__(self) -> None:
@@ -21,6 +27,10 @@ class PackRequest(Message):
                 raise ValueError(f"{name} must be bool [H, W], got {m.dtype}{list(m.shape)}")
         if not (0 < self.mm_per_px <= 20):
             raise ValueError(f"mm_per_px must be in (0, 20], got {self.mm_per_px}")
+        if self.height_mm is not None and tuple(self.height_mm.shape) != tuple(
+            self.free_mask.shape
+        ):
+            raise ValueError("height_mm must have the free mask's shape")
         c = self.tray_corners_world_m
         if c is not None and (c.shape != (4, 3) or c.dtype != "float64"):
             raise ValueError("tray_corners_world_m must be float64 [4, 3] (TL, TR, BL, BR)")

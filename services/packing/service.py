@@ -20,11 +20,12 @@ from services.packing.messages import PackReply, PackRequest
 def plan(request: PackRequest, config: PackingConfig) -> PackReply:
     free = request.free_mask.numpy()
     cfg = PackingConfig(**{**config.__dict__, "mm_per_px": request.mm_per_px})
-    gripper = (
-        GripperSpec(opening_mm=request.gripper_opening_mm)
-        if request.gripper_opening_mm is not None
-        else None
-    )
+    gripper = None
+    if request.gripper_opening_mm is not None:
+        palm = request.palm_mm or (None, None)
+        gripper = GripperSpec(
+            opening_mm=request.gripper_opening_mm, palm_length_mm=palm[0], palm_width_mm=palm[1]
+        )
     t0 = time.perf_counter()
     p = plan_placement(
         free,
@@ -32,6 +33,7 @@ def plan(request: PackRequest, config: PackingConfig) -> PackReply:
         grasp_px=request.grasp_px,
         grasp_axis_rad=request.grasp_axis_rad,
         gripper=gripper,
+        high_mask=high_cells(request, cfg),
         config=cfg,
     )
     ms = (time.perf_counter() - t0) * 1e3
@@ -59,6 +61,13 @@ def plan(request: PackRequest, config: PackingConfig) -> PackReply:
         reply.world_x_m, reply.world_y_m = pose.x_m, pose.y_m
         reply.world_z_m, reply.world_yaw_rad = pose.z_m, pose.yaw_rad
     return reply
+
+
+def high_cells(request: PackRequest, config: PackingConfig) -> np.ndarray | None:
+    """Cells the palm must miss: objects reaching above its lower face, less the margin."""
+    if request.height_mm is None or request.palm_floor_height_mm is None:
+        return None
+    return request.height_mm.numpy() > request.palm_floor_height_mm - config.margin_mm
 
 
 class PackingService(Service):

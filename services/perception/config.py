@@ -106,10 +106,14 @@ class TrayConfig:
     # Outline fit: edge points farther than this from the rectangle weigh less (soft L1); two
     # pixel footprints at 640x480 and 0.9 m.
     edge_tolerance_m: float = 0.003
+    # Height map: a point's height counts for the cells this close (a box's front face and its
+    # top fall in different cells; a few point spacings at 640x480 and 1 m).
+    height_spread_mm: float = 10.0
 
     def __post_init__(self) -> None:
         _positive(
             max_wall_mm=self.max_wall_mm,
+            height_spread_mm=self.height_spread_mm,
             occupied_min_height_m=self.occupied_min_height_m,
             height_tolerance_m=self.height_tolerance_m,
             edge_tolerance_m=self.edge_tolerance_m,

@@ -52,3 +52,4 @@ class TrayReply(Message):
     free_mask: NDArray  # bool [H, W] tray frame, True = free (the dynamic tray mask)
     mm_per_px: float
     free_fraction: float
+    height_mm: NDArray | None = None  # float32 [H, W]: how high each occupied cell reaches

@@ -116,6 +116,7 @@ class PerceptionService(Service):
             free_mask=NDArray.of(state.free.mask),
             mm_per_px=req.mm_per_px,
             free_fraction=state.free_fraction,
+            height_mm=NDArray.of(state.height_mm),
         )
 
     def _done(self, t0: float) -> None:

@@ -37,6 +37,13 @@ into a filled mask exactly as object masks are (Fig. 4: dots, closing, filled co
 the tray grid, so an object's whole footprint is marked, its top included. ``free`` is the
 rest (True = free). Floor hidden behind a tall object counts as free: it is almost always
 floor, and the next frame, from the placing pose, sees it.
+
+Height map (:func:`height_map`): how high above the tray floor each occupied cell reaches, so a
+placement can keep the gripper's palm off objects taller than the one it holds. Each cell takes
+the highest object point that falls in it, spread to its neighbours within
+``height_spread_mm`` (a box's front face and top land in different cells); an occupied cell no
+point reached (filled in by the contour) takes the highest point of its connected region.
+Free cells are 0.
 """
 
 from __future__ import annotations
@@ -321,6 +328,7 @@ class TrayState:
     tray: TrayObservation
     free: TopDownMask  # tray frame; True = free, False = taken by an object already there
     top_view: np.ndarray  # uint8 [H, W, 3]: the frame warped onto the tray floor
+    height_mm: np.ndarray  # float32 [H, W]: top of what occupies each cell above the floor
 
     @property
     def free_fraction(self) -> float:
@@ -362,8 +370,34 @@ def tray_state(
         occupied = np.zeros_like(grid.mask)
     free = TopDownMask(mask=~occupied, mm_per_px=grid.mm_per_px, origin_xy_m=grid.origin_xy_m)
     return TrayState(
-        tray=tray, free=free, top_view=top_view(frame.rgb, tray, config.mask.mm_per_px)
+        tray=tray,
+        free=free,
+        top_view=top_view(frame.rgb, tray, config.mask.mm_per_px),
+        height_mm=height_map(pts, free, config.height_spread_mm),
     )
+
+
+def height_map(points: np.ndarray, free: TopDownMask, spread_mm: float) -> np.ndarray:
+    """Float32 [H, W] mm: how high the object points [N, 3] (tray frame) reach over each
+    occupied cell of ``free`` (see the module docstring); 0 on free cells."""
+    occupied = ~free.mask
+    heights = np.zeros(occupied.shape, np.float32)
+    if len(points) == 0 or not occupied.any():
+        return heights
+    cr = np.round(free.to_px(points[:, :2])).astype(int)
+    h, w = occupied.shape
+    keep = (cr[:, 0] >= 0) & (cr[:, 0] < w) & (cr[:, 1] >= 0) & (cr[:, 1] < h)
+    np.maximum.at(heights, (cr[keep, 1], cr[keep, 0]), (points[keep, 2] * 1000).astype(np.float32))
+    radius = max(0, round(spread_mm / free.mm_per_px))
+    if radius:
+        heights = cv2.dilate(heights, np.ones((2 * radius + 1, 2 * radius + 1), np.uint8))
+    heights[~occupied] = 0.0
+    n, labels = cv2.connectedComponents(occupied.astype(np.uint8), connectivity=8)
+    top = np.zeros(n, np.float32)
+    np.maximum.at(top, labels.ravel(), heights.ravel())
+    unseen = occupied & (heights <= 0)
+    heights[unseen] = top[labels[unseen]]
+    return heights
 
 
 def perceive_tray(

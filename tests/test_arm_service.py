@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from services.arm.kinematics import Chain
-from services.arm.messages import ArmReply, GripperCommand, PoseGoal
+from services.arm.messages import ArmReply, GripperCommand, PathGoal, PoseGoal
 from services.arm.robot_model import FETCH
 from services.arm.service import ArmService
 from services.bus import keys
@@ -105,3 +105,75 @@ def test_top_down_grasp_lifts_the_can(arm) -> None:
     assert closed.holding and closed.opening_m == pytest.approx(0.066, abs=0.006)
     assert move(height + 0.25, 2.5).ok
     assert can.pose.p[2] > 0.2  # evaluator's view: the can left the floor with the hand
+
+
+def _line(a, b, n: int) -> NDArray:
+    return NDArray.of(
+        np.stack(
+            [
+                _pose(np.asarray(a) + f * (np.asarray(b) - a)).numpy()
+                for f in np.linspace(0, 1, n + 1)[1:]
+            ]
+        )
+    )
+
+
+def test_path_keeps_the_hand_on_the_line_a_single_move_leaves(arm) -> None:
+    """30 cm sideways at a fixed height: through poses 3 cm apart the TCP stays within a few mm
+    of the straight line (sampled from the simulator while it moves); one joint-space move
+    between the same end poses strays from it."""
+    import threading
+
+    host, session = arm
+    tcp = host.world.robot.links[FETCH.tcp_link]
+    a, b = np.array([0.55, 0.25, 0.45]), np.array([0.55, -0.05, 0.45])
+
+    def deviation_during(goal, skill: str) -> tuple[ArmReply, float]:
+        out: dict[str, ArmReply] = {}
+        worker = threading.Thread(
+            target=lambda: out.setdefault(
+                "r", call(session, keys.arm_skill(skill), goal, ArmReply, timeout_s=120)
+            )
+        )
+        worst = 0.0
+        worker.start()
+        while worker.is_alive():
+            p = tcp.entity_pose.p
+            worst = max(worst, float(np.hypot(p[0] - a[0], p[2] - a[2])))
+            worker.join(0.01)
+        return out["r"], worst
+
+    for start in (a, b):  # to the start of the line, then along it and back by one move
+        assert call(
+            session,
+            keys.arm_skill("move_pose"),
+            PoseGoal(tcp_to_world=_pose(a), duration_s=2.0, torso_m=0.2),
+            ArmReply,
+            timeout_s=120,
+        ).ok
+        if start is b:
+            break
+        path, worst_path = deviation_during(
+            PathGoal(tcp_to_world=_line(a, b, 10), duration_s=2.0, torso_m=0.2), "move_path"
+        )
+        assert path.ok, path.reason
+        assert worst_path < 0.006, worst_path
+    single, worst_single = deviation_during(
+        PoseGoal(tcp_to_world=_pose(b), duration_s=2.0, torso_m=0.2), "move_pose"
+    )
+    assert single.ok
+    assert worst_single > 2 * worst_path, (worst_single, worst_path)
+
+
+def test_path_with_a_joint_jump_is_refused(arm) -> None:
+    _, session = arm
+    far = _line([0.55, 0.3, 0.45], [0.55, -0.3, 0.45], 1)  # two poses 60 cm apart
+    poses = NDArray.of(np.stack([_pose([0.55, 0.3, 0.45]).numpy(), far.numpy()[-1]]))
+    reply = call(
+        session,
+        keys.arm_skill("move_path"),
+        PathGoal(tcp_to_world=poses, duration_s=2.0, torso_m=0.2),
+        ArmReply,
+        timeout_s=60,
+    )
+    assert not reply.ok and "jumps" in reply.reason

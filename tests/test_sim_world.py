@@ -110,3 +110,24 @@ def test_lidar_sees_box_at_range(tmp_path) -> None:
     hits = np.isfinite(ranges)
     assert 30 <= int(hits.sum()) <= 50
     assert np.all(np.abs(driver.angles[hits]) < np.deg2rad(12))
+
+
+def test_trajectory_passes_its_via_points_at_rest_only_at_the_ends() -> None:
+    from services.sim.robot import Trajectory
+
+    t = Trajectory(
+        indices=np.array([0, 1]),
+        points=np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]),
+        t0_s=10.0,
+        duration_s=2.0,
+    )
+    np.testing.assert_allclose(t.at(10.0), [0, 0])
+    np.testing.assert_allclose(t.at(11.0), [1, 0])  # half the time, half the length
+    np.testing.assert_allclose(t.at(12.0), [1, 1])
+    np.testing.assert_allclose(t.at(99.0), [1, 1])
+    # Never off the polyline, and moving through the corner (no stop there).
+    for s in np.linspace(10.0, 12.0, 41):
+        x, y = t.at(s)
+        assert min(abs(y), abs(x - 1.0)) < 1e-9
+    step = np.linalg.norm(t.at(11.01) - t.at(10.99))
+    assert step > 0.01

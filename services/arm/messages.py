@@ -21,6 +21,33 @@ class PoseGoal(Message):
 
 
 @register
+class PathGoal(Message):
+    """Move the TCP through world poses in order, as one motion: IK per pose (each seeded
+    with the one before), one joint trajectory through all of them, at rest only at the end.
+    Short steps between the poses keep the TCP near the straight line between them."""
+
+    tcp_to_world: NDArray  # float64 [K, 4, 4]
+    duration_s: float = 2.0
+    torso_m: float | None = None
+    # When the path cannot be followed from the arm's configuration now, solve it from its
+    # end backwards: the arm may then change configuration on the way to the first pose (for
+    # paths that start in free space, e.g. high above a tray).
+    branch_from_end: bool = False
+
+    def __post_init__(self) -> None:
+        shape = tuple(self.tcp_to_world.shape)
+        if (
+            len(shape) != 3
+            or shape[1:] != (4, 4)
+            or shape[0] < 1
+            or self.tcp_to_world.dtype != "float64"
+        ):
+            raise ValueError(f"tcp_to_world must be float64 [K >= 1, 4, 4], got {list(shape)}")
+        if not (0.0 < self.duration_s <= 60.0):
+            raise ValueError(f"duration_s must be in (0, 60], got {self.duration_s}")
+
+
+@register
 class GripperCommand(Message):
     opening_m: float  # finger gap to reach (0 = close on whatever is between the fingers)
     duration_s: float = 0.8

@@ -27,6 +27,10 @@ class RobotModel:
     # checked in the sim to clear the base and torso (no contacts on the way).
     untuck_path: tuple[dict[str, float], ...] = ()
     tucked_pan_rad: float = 0.8  # shoulder pan beyond this: the arm is folded at the side
+    # The palm (the gripper body behind the fingers) seen along the approach: its length along
+    # the fingers' closing axis, its width across, and how far behind the TCP it starts.
+    palm_size_m: tuple[float, float] = (0.0, 0.0)
+    palm_offset_m: float = 0.0
 
     def is_tucked(self, q: dict[str, float]) -> bool:
         return abs(q.get(self.arm_joints[0], 0.0)) > self.tucked_pan_rad
@@ -72,6 +76,9 @@ FETCH = RobotModel(
     base_joints=("root_x_axis_joint", "root_y_axis_joint", "root_z_rotation_joint"),
     head_joints=("head_pan_joint", "head_tilt_joint"),
     head_camera_link="head_camera_link",
+    # gripper_link collision mesh: x (approach) -0.154..-0.032, y (closing) +-0.063, z +-0.040.
+    palm_size_m=(0.126, 0.080),
+    palm_offset_m=0.032,
     ready_pose={
         "shoulder_pan_joint": 0.0,
         "shoulder_lift_joint": 0.4,

@@ -7,6 +7,8 @@ service's own worker thread (a move waits for the joints to settle, so it must n
 Zenoh's callback threads):
 
 - ``arm/move_pose``: PoseGoal -> ArmReply
+- ``arm/move_path``: PathGoal -> ArmReply (through several poses in one motion; a joint jump
+  between neighbouring IK solutions is refused)
 - ``arm/gripper``: GripperCommand -> ArmReply (``holding`` = fingers stopped on an object)
 - ``arm/stop``: Ack -> ArmReply (hold where the joints are now)
 """
@@ -19,9 +21,10 @@ import time
 import numpy as np
 
 from services.arm.kinematics import Chain, IKConfig, solve_ik
-from services.arm.messages import ArmReply, GripperCommand, PoseGoal
+from services.arm.messages import ArmReply, GripperCommand, PathGoal, PoseGoal
 from services.arm.robot_model import FETCH, RobotModel
 from services.bus import keys
+from services.bus.codec import NDArray
 from services.bus.messages import Ack, JointState, JointTargets, next_command_id
 from services.bus.rpc import QueuedServer, RpcError
 from services.bus.service import Service
@@ -35,6 +38,8 @@ class ArmService(Service):
             model.urdf_path(), model.root_link, model.tcp_link, list(model.arm_joints)
         )
         self.settle_tol = settle_tol  # rad for revolute joints, m for the torso
+        # A path's neighbouring IK solutions may differ by this much per joint at most.
+        self.max_path_step_rad = 0.8
         self._state: JointState | None = None
         self._state_event = threading.Condition()
         self._servers: list[QueuedServer] = []
@@ -48,6 +53,7 @@ class ArmService(Service):
         self.subscribe(keys.joint_state(self.robot), JointState, self._on_state)
         self._servers = [
             self.serve_queued(keys.arm_skill("move_pose", self.robot), PoseGoal, self.move_pose),
+            self.serve_queued(keys.arm_skill("move_path", self.robot), PathGoal, self.move_path),
             self.serve_queued(keys.arm_skill("gripper", self.robot), GripperCommand, self.gripper),
             self.serve_queued(keys.arm_skill("stop", self.robot), Ack, self.stop_arm),
         ]
@@ -88,7 +94,12 @@ class ArmService(Service):
                 )
             return dict(zip(self._state.names, self._state.positions, strict=True))
 
-    def _send(self, targets: dict[str, float], duration_s: float) -> int:
+    def _send(
+        self,
+        targets: dict[str, float],
+        duration_s: float,
+        via: list[dict[str, float]] = (),
+    ) -> int:
         command_id = next_command_id()
         self.publish(
             keys.joint_targets(self.robot),
@@ -97,6 +108,7 @@ class ArmService(Service):
                 positions=[float(v) for v in targets.values()],
                 duration_s=duration_s,
                 command_id=command_id,
+                via=[[float(p[n]) for n in targets] for p in via],
             ),
         )
         return command_id
@@ -137,29 +149,68 @@ class ArmService(Service):
             with self._state_event:
                 self._state_event.wait(0.1)
 
-    def _move_joints(self, targets: dict[str, float], duration_s: float) -> dict[str, float]:
-        command_id = self._send(targets, duration_s)
+    def _move_joints(
+        self, targets: dict[str, float], duration_s: float, via: list[dict[str, float]] = ()
+    ) -> dict[str, float]:
+        command_id = self._send(targets, duration_s, via)
         return self._wait_settled(
             targets, command_id, timeout_s=30.0 + 10 * duration_s, tol=self.settle_tol
         )
 
+    def _solve_path(
+        self, poses: np.ndarray, q: dict[str, float]
+    ) -> list[dict[str, float]] | ArmReply:
+        """IK for each pose in order, each seeded with the one before; a failed reply when a
+        pose has no solution or neighbouring solutions jump (another configuration)."""
+        solutions: list[dict[str, float]] = []
+        for i, target in enumerate(poses):
+            res = solve_ik(self.chain, target, q, rest=self.model.ready_pose, config=IKConfig())
+            where = f" for pose {i + 1} of {len(poses)}" if len(poses) > 1 else ""
+            if not res.ok:
+                return ArmReply(
+                    ok=False,
+                    reason=f"no IK solution{where}: {res.position_error_m * 1000:.0f} mm, "
+                    f"{np.rad2deg(res.rotation_error_rad):.1f} deg from the goal",
+                    position_error_m=res.position_error_m,
+                )
+            step = max(abs(res.q[n] - q[n]) for n in res.q) if solutions else 0.0
+            if step > self.max_path_step_rad:
+                return ArmReply(
+                    ok=False,
+                    reason=f"the path jumps {step:.2f} rad in joint space{where}: "
+                    "the poses are too far apart or pass a singularity",
+                )
+            solutions.append(dict(res.q))
+            q = {**q, **res.q}
+        return solutions
+
     # --- skills ----------------------------------------------------------------------------
     def move_pose(self, goal: PoseGoal) -> ArmReply:
+        path = PathGoal(
+            tcp_to_world=NDArray.of(goal.tcp_to_world.numpy()[None]),
+            duration_s=goal.duration_s,
+            torso_m=goal.torso_m,
+        )
+        return self.move_path(path)
+
+    def move_path(self, goal: PathGoal) -> ArmReply:
         q = self.joints()
         if goal.torso_m is not None:
             q[self.model.torso_joint] = goal.torso_m
-        target = goal.tcp_to_world.numpy()
-        res = solve_ik(self.chain, target, q, rest=self.model.ready_pose, config=IKConfig())
+        poses = goal.tcp_to_world.numpy()
         self._moves += 1
-        if not res.ok:
+        solved = self._solve_path(poses, q)
+        if isinstance(solved, ArmReply) and goal.branch_from_end and len(poses) > 1:
+            # Solve from the end backwards: the configuration that reaches the end is kept
+            # along the path, and any change of configuration happens before its first pose.
+            end = solve_ik(self.chain, poses[-1], q, rest=self.model.ready_pose, config=IKConfig())
+            if end.ok:
+                back = self._solve_path(poses[::-1], {**q, **end.q})
+                solved = back[::-1] if isinstance(back, list) else solved
+        if isinstance(solved, ArmReply):
             self._failures += 1
-            return ArmReply(
-                ok=False,
-                reason=f"no IK solution: {res.position_error_m * 1000:.0f} mm, "
-                f"{np.rad2deg(res.rotation_error_rad):.1f} deg from the goal",
-                position_error_m=res.position_error_m,
-            )
-        targets = dict(res.q)
+            return solved
+        solutions = solved
         if self.model.is_tucked(self.joints()):
             for waypoint in self.model.untuck_path:
                 self._move_joints(waypoint, 2.0)
@@ -167,9 +218,9 @@ class ArmService(Service):
         if goal.torso_m is not None and abs(self.joints()[torso] - goal.torso_m) > 0.005:
             # Torso first, arm second: moving both at once sweeps the arm through the base.
             self._move_joints({torso: goal.torso_m}, 1.5)
-        q = self._move_joints(targets, goal.duration_s)
+        q = self._move_joints(solutions[-1], goal.duration_s, via=solutions[:-1])
         tip, _ = self.chain.fk(q)
-        err = float(np.linalg.norm(tip[:3, 3] - target[:3, 3]))
+        err = float(np.linalg.norm(tip[:3, 3] - poses[-1][:3, 3]))
         ok = err < 0.01
         if not ok:
             self._failures += 1

@@ -117,18 +117,25 @@ def next_command_id() -> int:
 
 @register
 class JointTargets(Message):
-    """Position targets for named joints, reached by interpolating over ``duration_s``."""
+    """Position targets for named joints, reached by interpolating over ``duration_s``.
+
+    ``via``: joint positions to pass through on the way (a path: one motion, at rest only at
+    its ends, the time along it spread by joint-space distance)."""
 
     names: list[str]
     positions: list[float]
     duration_s: float = 0.0
     command_id: int = 0  # nonzero: reported in JointState.done_ids once executed
+    via: list[list[float]] = []
 
     def __post_init__(self) -> None:
         if len(self.names) != len(self.positions):
             raise ValueError(f"{len(self.names)} names but {len(self.positions)} positions")
         if self.duration_s < 0:
             raise ValueError("duration_s must be >= 0")
+        for point in self.via:
+            if len(point) != len(self.names):
+                raise ValueError(f"a via point has {len(point)} positions for {len(self.names)}")
 
 
 @register

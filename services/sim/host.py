@@ -211,7 +211,12 @@ class SimHost(Service):
         try:
             if isinstance(msg, JointTargets):
                 robot.command(
-                    msg.names, msg.positions, self._sim_time_s, msg.duration_s, msg.command_id
+                    msg.names,
+                    msg.positions,
+                    self._sim_time_s,
+                    msg.duration_s,
+                    msg.command_id,
+                    via=msg.via,
                 )
             else:
                 robot.drive_base(msg.x_m, msg.y_m, msg.yaw_rad, msg.max_speed_m_s, msg.command_id)

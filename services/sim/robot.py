@@ -90,21 +90,34 @@ class BaseMotion:
 
 @dataclass(kw_only=True)
 class Trajectory:
-    """Linear interpolation of joint targets over a duration (sim time)."""
+    """Joint targets along a polyline of joint positions (start, via points, goal) over a
+    duration (sim time): a smoothstep in time (zero velocity at both ends only) of the
+    distance along the polyline."""
 
     indices: np.ndarray
-    start: np.ndarray
-    goal: np.ndarray
+    points: np.ndarray  # [K >= 2, n]: start, via points, goal
     t0_s: float
     duration_s: float
     command_id: int = 0
+
+    @property
+    def goal(self) -> np.ndarray:
+        return self.points[-1]
 
     def at(self, t_s: float) -> np.ndarray:
         if self.duration_s <= 0:
             return self.goal
         a = float(np.clip((t_s - self.t0_s) / self.duration_s, 0.0, 1.0))
         a = a * a * (3 - 2 * a)  # smoothstep: zero velocity at both ends
-        return self.start + a * (self.goal - self.start)
+        lengths = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
+        total = float(lengths.sum())
+        if total <= 0:
+            return self.goal
+        along = a * total
+        ends = np.cumsum(lengths)
+        k = min(int(np.searchsorted(ends, along)), len(lengths) - 1)
+        f = (along - (ends[k] - lengths[k])) / lengths[k] if lengths[k] > 0 else 1.0
+        return self.points[k] + f * (self.points[k + 1] - self.points[k])
 
 
 @dataclass(kw_only=True)
@@ -143,10 +156,12 @@ class Robot:
         now_s: float,
         duration_s: float,
         command_id: int = 0,
+        via: list[list[float]] | None = None,
     ) -> None:
         idx = np.array([self.index(n) for n in names], dtype=int)
         limits = np.array([self.articulation.get_active_joints()[i].get_limits()[0] for i in idx])
-        goal = np.clip(np.asarray(positions, float), limits[:, 0], limits[:, 1])
+        path = np.array([*(via or []), positions], float).reshape(-1, len(idx))
+        path = np.clip(path, limits[:, 0], limits[:, 1])
         kept = []
         for t in self.trajectories:
             if set(t.indices) & set(idx):
@@ -156,8 +171,7 @@ class Robot:
         kept.append(
             Trajectory(
                 indices=idx,
-                start=self.targets[idx].copy(),
-                goal=goal,
+                points=np.vstack([self.targets[idx], path]),
                 t0_s=now_s,
                 duration_s=duration_s,
                 command_id=command_id,

@@ -134,14 +134,14 @@ def test_no_feasible_placement_leaves_the_object_and_the_run_goes_on(tmp_path) -
         for o in outcomes:
             assert not o.placed and "no feasible placement: the tray is full" in o.skipped_reason
         scores = score(stack.truth(), stack.catalog, load_trays())
-        assert not any(s.on_tray for s in scores.values())
+        assert not any(s.on_tray for s in scores.values()), (scores, stack.truth())
     finally:
         packing.stop()
         stack.close()
 
 
 def test_a_failed_grasp_is_retried_then_the_object_is_skipped(tmp_path) -> None:
-    from services.arm.messages import ArmReply, GripperCommand, PoseGoal
+    from services.arm.messages import ArmReply, GripperCommand, PathGoal, PoseGoal
     from services.bus.messages import Ack
 
     closes = []
@@ -151,6 +151,7 @@ def test_a_failed_grasp_is_retried_then_the_object_is_skipped(tmp_path) -> None:
 
         def on_start(self) -> None:
             self.serve(keys.arm_skill("move_pose"), PoseGoal, lambda g: ArmReply(ok=True))
+            self.serve(keys.arm_skill("move_path"), PathGoal, lambda g: ArmReply(ok=True))
             self.serve(keys.arm_skill("gripper"), GripperCommand, self.gripper)
             self.serve(keys.arm_skill("stop"), Ack, lambda a: ArmReply(ok=True))
 
@@ -170,4 +171,19 @@ def test_a_failed_grasp_is_retried_then_the_object_is_skipped(tmp_path) -> None:
         assert len(closes) >= 2
     finally:
         arm.stop()
+        stack.close()
+
+
+def test_a_step_past_its_timeout_is_cut_off_and_the_arm_held(tmp_path) -> None:
+    """The grasp gets 1 s of wall time: the move in progress is cut off at the deadline (not
+    when it returns), the arm holds where it is, and the object is given up with the reason."""
+    stack = Stack(_scene(tmp_path, ["tomato_soup_can"]))
+    try:
+        (outcome,) = stack.run(step_timeouts_s={"grasp": 1.0})
+        assert not outcome.placed
+        assert outcome.skipped_reason == "grasp timed out (1 s)"
+        grasp = {e.phase: e for e in stack.events if e.step is Step.GRASP}
+        assert grasp["failed"].wall_time_s - grasp["start"].wall_time_s < 2.5
+        assert "done" not in grasp
+    finally:
         stack.close()

@@ -17,7 +17,7 @@ import numpy as np
 import zenoh
 
 from services.arm.kinematics import Chain
-from services.arm.messages import ArmReply, GripperCommand, PoseGoal
+from services.arm.messages import ArmReply, GripperCommand, PathGoal, PoseGoal
 from services.arm.robot_model import FETCH, RobotModel
 from services.bus import keys
 from services.bus.codec import NDArray, decode
@@ -49,6 +49,10 @@ class StepFailed(RuntimeError):
         self.reason = reason
 
 
+class StepTimeout(StepFailed):
+    """A step ran past its time; the arm may still be moving (the flow holds it)."""
+
+
 class RobotClient:
     def __init__(
         self, session: zenoh.Session, *, robot: str = keys.DEFAULT_ROBOT, model: RobotModel = FETCH
@@ -62,6 +66,9 @@ class RobotClient:
         # Set by the orchestrator service: a reason to stop (a lost service), checked by
         # every wait and call.
         self.abort_check: Callable[[], str | None] = lambda: None
+        # Set by the flow per step: (monotonic deadline, what to say when it passes). Every
+        # wait and call stops there, a bus call's timeout is cut to it.
+        self.deadline: tuple[float, str] | None = None
         self._sub = session.declare_subscriber(keys.joint_state(robot), self._on_state)
 
     def close(self) -> None:
@@ -100,6 +107,13 @@ class RobotClient:
         reason = self.abort_check()
         if reason:
             raise StepFailed(reason)
+        if self.deadline is not None and time.monotonic() > self.deadline[0]:
+            raise StepTimeout(self.deadline[1])
+
+    def _until_deadline(self, timeout_s: float) -> float:
+        if self.deadline is None:
+            return timeout_s
+        return max(0.05, min(timeout_s, self.deadline[0] - time.monotonic()))
 
     def _wait_done(self, command_id: int, timeout_s: float, what: str) -> None:
         deadline = time.monotonic() + timeout_s
@@ -173,6 +187,23 @@ class RobotClient:
         )
         return self._call("arm", keys.arm_skill("move_pose", self.robot), goal, ArmReply, 240.0)
 
+    def move_path(
+        self,
+        poses: list[np.ndarray],
+        *,
+        duration_s: float = 2.0,
+        torso_m: float | None = None,
+        branch_from_end: bool = False,
+    ) -> ArmReply:
+        """Through the TCP poses in order, one motion (the arm service's ``move_path``)."""
+        goal = PathGoal(
+            tcp_to_world=NDArray.of(np.asarray(poses, np.float64).reshape(-1, 4, 4)),
+            duration_s=duration_s,
+            torso_m=torso_m,
+            branch_from_end=branch_from_end,
+        )
+        return self._call("arm", keys.arm_skill("move_path", self.robot), goal, ArmReply, 240.0)
+
     def gripper(self, opening_m: float, duration_s: float = 0.8) -> ArmReply:
         cmd = GripperCommand(opening_m=opening_m, duration_s=duration_s)
         return self._call("arm", keys.arm_skill("gripper", self.robot), cmd, ArmReply, 120.0)
@@ -228,6 +259,7 @@ class RobotClient:
     def _call(self, service: str, key: str, req, reply_type, timeout_s: float):
         self._check_abort()
         try:
+            timeout_s = self._until_deadline(timeout_s)
             reply = call(self.session, key, req, reply_type, timeout_s=timeout_s)
         except RpcError as exc:
             self._check_abort()  # an abort explains a failed call better

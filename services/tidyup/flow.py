@@ -6,10 +6,11 @@ down, stand it on the storage table, look again, verify again) -> GRASP (top gra
 depth + mask, retries) -> TRANSPORT (to the storage table) -> TRAY (markerless corners, live
 tray mask) -> PACK (non-overlapping convolution) -> PLACE (from above, straight down,
 release, retreat) -> CHECK (re-observe the tray, compare with the plan) -> next. Every bus
-call has a timeout, and a step that took longer than ``step_timeout_s`` gives the object up
-once it returns (it is not cut off half way). Each step's start and end is an event
-(:class:`TaskEvent`) given to ``emit`` (the service publishes them on the bus, the run
-record writes them as JSON lines).
+call has a timeout, and each step has one (``step_timeout_s``, or its entry in
+``step_timeouts_s``): at the deadline the step's current bus call or wait stops, the arm is
+held where it is, and the object is given up (set aside when it is in the hand). Each
+step's start and end is an event (:class:`TaskEvent`) given to ``emit`` (the service
+publishes them on the bus, the run record writes them as JSON lines).
 
 ``system`` selects the paper's comparison:
 
@@ -33,14 +34,13 @@ import numpy as np
 from services.arm.kinematics import Chain
 from services.arm.messages import ArmReply
 from services.bus.codec import NDArray
-from services.packing.algorithm import fit_tray_transform, tray_to_world
 from services.packing.messages import PackRequest
 from services.perception.messages import PerceivedObject, TrayReply
 from services.perception.pointcloud import Plane
 from services.posture.geometric import GeometricVerifier, identify
 from services.posture.messages import BaseFaceRequest, PostureRequest
 from services.sim.spec import ObjectModel
-from services.tidyup.client import RobotClient, StepFailed
+from services.tidyup.client import RobotClient, StepFailed, StepTimeout
 from services.tidyup.grasp import (
     GraspConfig,
     GraspError,
@@ -50,6 +50,7 @@ from services.tidyup.grasp import (
     stamp_footprint,
     top_down_pose,
 )
+from services.tidyup.placement_check import placement_offset
 from services.tidyup.site import SiteMap
 
 CARRY_OFFSET_M = (0.3, 0.45)  # hand position in the base frame while carrying (fwd, left)
@@ -92,8 +93,15 @@ class TidyupConfig:
     # object already there (the chips can, 25 cm).
     carry_clearance_m: float = 0.28
     place_drop_m: float = 0.006  # release this far above the planned contact
+    place_speed_m_s: float = 0.12  # mean speed of the hand on the way down to the tray
+    touch_down_tolerance_m: float = 0.02  # blocked lower than this above the plan: let go
+    # Spots more than far_spot_m beyond the tray's centre: the base drives that much closer to
+    # the table (the Fetch's front is then 2 cm from the table's edge at most).
+    far_spot_m: float = 0.03
+    base_forward_max_m: float = 0.07
     check_tolerance_mm: float = 15.0  # placement error that triggers a nudge
     step_timeout_s: float = 600.0  # wall time per step before the run gives the object up
+    step_timeouts_s: dict[str, float] = field(default_factory=dict)  # per step name, overrides
     record_views: bool = True  # camera pictures for the run record (one render each)
 
 
@@ -158,6 +166,7 @@ class TidyupRun:
         self._remembered_free: np.ndarray | None = None  # the previous system's tray state
         self._failed_at: list[np.ndarray] = []  # objects given up (not tried again)
         self._last_free: np.ndarray | None = None
+        self._planned_footprint: np.ndarray | None = None  # tray mask cells of the last plan
         self._held_tcp_height: float | None = None
         m = robot.model
         self._arm_chain = Chain.from_urdf(
@@ -201,19 +210,25 @@ class TidyupRun:
         return self.outcomes
 
     def _timed(self, outcome: ObjectOutcome, step: Step, fn, *args, **kwargs):
+        """Run one step under its timeout (wall time): every bus call and wait of the robot
+        client stops at the deadline; the arm is then held where it is."""
         t0 = self.robot.sim_time_s()
-        w0 = time.perf_counter()
+        limit = self.config.step_timeouts_s.get(step.value, self.config.step_timeout_s)
+        self.robot.deadline = (time.monotonic() + limit, f"{step.value} timed out ({limit:g} s)")
         self._event(outcome.index, step, "start")
         try:
             result = fn(*args, **kwargs)
         except StepFailed as exc:
+            self.robot.deadline = None
+            if isinstance(exc, StepTimeout):
+                self.robot.stop_arm(force=True)
             self._event(outcome.index, step, "failed", exc.reason)
             outcome.step_sim_s[step.value] = self.robot.sim_time_s() - t0
             raise
+        finally:
+            self.robot.deadline = None
         dt = self.robot.sim_time_s() - t0
         outcome.step_sim_s[step.value] = outcome.step_sim_s.get(step.value, 0.0) + dt
-        if time.perf_counter() - w0 > self.config.step_timeout_s:
-            raise StepFailed(f"{step.value} took longer than {self.config.step_timeout_s:g} s")
         self._event(outcome.index, step, "done", f"{dt:.1f} s sim")
         return result
 
@@ -448,7 +463,7 @@ class TidyupRun:
                 break
         if not r.ok:
             return False, f"pre-grasp: {r.reason}"
-        r = self.robot.move_tcp(g.tcp_to_world(), duration_s=1.5, torso_m=torso)
+        r = self._straight(g.position_m, g.yaw_rad, duration_s=1.5, torso_m=torso)
         if not r.ok:
             return False, f"descend: {r.reason}"
         closed = self.robot.gripper(0.0)
@@ -462,8 +477,38 @@ class TidyupRun:
 
     def _lift_to(self, xyz: np.ndarray, dz: float, torso: float | None) -> None:
         _, yaw = self._hand()
-        self.robot.move_tcp(
-            top_down_pose(np.asarray(xyz) + [0, 0, dz], yaw), duration_s=1.5, torso_m=torso
+        self._straight(np.asarray(xyz) + [0, 0, dz], yaw, duration_s=1.5, torso_m=torso)
+
+    def _straight(
+        self,
+        xyz,
+        yaw_rad: float,
+        *,
+        duration_s: float,
+        torso_m: float | None,
+        step_m: float = 0.03,
+        step_rad: float = 0.15,
+        from_free_space: bool = False,
+    ) -> ArmReply:
+        """The TCP from where it is along a straight line to ``xyz``, pointing down, its yaw
+        turned evenly on the way (the short way round): one motion through poses ``step_m``
+        apart (a single joint-space move would swing the hand, and what it holds, on a curve).
+        A torso change comes first (the arm service lifts it alone, moving the hand straight
+        up or down), so the line starts where the hand is after it."""
+        q = self.robot.joints()
+        if torso_m is not None:
+            q[self.robot.model.torso_joint] = torso_m
+        tcp, _ = self._tcp(q)
+        hand_yaw = math.atan2(tcp[1, 1], tcp[0, 1])
+        start, goal = tcp[:3, 3], np.asarray(xyz, float)
+        turn = math.remainder(yaw_rad - hand_yaw, 2 * math.pi)
+        n = max(1, math.ceil(max(np.linalg.norm(goal - start) / step_m, abs(turn) / step_rad)))
+        poses = [
+            top_down_pose(start + f * (goal - start), hand_yaw + f * turn)
+            for f in np.linspace(0.0, 1.0, n + 1)[1:]
+        ]
+        return self.robot.move_path(
+            poses, duration_s=duration_s, torso_m=torso_m, branch_from_end=from_free_space
         )
 
     def _tcp(self, q: dict[str, float]):
@@ -491,17 +536,23 @@ class TidyupRun:
             held = self.robot.gripper(0.0, duration_s=0.3)
             if not held.holding or not self._at_storage():
                 return
-            _, hand_yaw = self._hand()
+            tcp, hand_yaw = self._hand()
             spot = self._beside_base(*SET_DOWN_OFFSET_M)
             # The TCP sits as far above the object's bottom as when it was picked up.
             drop = self._held_tcp_height or 0.05
             z = self.site.tray_top_z_m + drop + 0.01
-            for target_z in (z + 0.08, z):
-                self.robot.move_tcp(
-                    top_down_pose([spot[0], spot[1], target_z], hand_yaw),
-                    duration_s=2.0,
-                    torso_m=self.config.carry_torso_m,
+            # Up, over and down in straight lines: a joint-space move from above the tray
+            # would sweep the held object through what is already on it.
+            high = max(tcp[2, 3], z + 0.25)
+            torso = self.config.carry_torso_m
+            for target in ([tcp[0, 3], tcp[1, 3], high], [*spot, high], [*spot, z]):
+                r = self._straight(
+                    target, hand_yaw, duration_s=2.0, torso_m=torso, from_free_space=True
                 )
+                if not r.ok and not r.reason.startswith("stopped"):  # no straight line
+                    self.robot.move_tcp(
+                        top_down_pose(target, hand_yaw), duration_s=2.0, torso_m=torso
+                    )
         except StepFailed:
             pass
 
@@ -563,15 +614,10 @@ class TidyupRun:
         pose, then turn and drive to the storage pose."""
         cfg = self.config
         tcp, hand_yaw = self._hand()
-        carry_z = self._carry_z(g)
-        for z in np.linspace(tcp[2, 3], carry_z, 3)[1:]:
-            r = self.robot.move_tcp(
-                top_down_pose([tcp[0, 3], tcp[1, 3], z], hand_yaw),
-                duration_s=1.5,
-                torso_m=cfg.carry_torso_m,
-            )
-            if not r.ok:
-                raise StepFailed(f"lifting: {r.reason}")
+        top = [tcp[0, 3], tcp[1, 3], self._carry_z(g)]
+        r = self._straight(top, hand_yaw, duration_s=2.5, torso_m=cfg.carry_torso_m)
+        if not r.ok:
+            raise StepFailed(f"lifting: {r.reason}")
         if self._at_storage():  # picked from the storage table (after adjusting)
             self._carry_pose(g)
             return
@@ -601,6 +647,7 @@ class TidyupRun:
         self, outcome: ObjectOutcome, obj: PerceivedObject, g: TopGrasp, tray: TrayReply
     ) -> tuple[float, float, float, float]:
         """World (x, y, z_floor, tcp_yaw) for the TCP at placement."""
+        self._planned_footprint = None
         mm = self.config.mm_per_px
         corners = tray.corners_world_m.numpy()
         floor_z = float(corners[:, 2].mean())
@@ -608,15 +655,19 @@ class TidyupRun:
             centre = corners[:, :2].mean(axis=0)
             return float(centre[0]), float(centre[1]), floor_z, g.yaw_rad
         free = tray.free_mask.numpy()
+        heights = tray.height_mm  # the live tray's: the palm keeps off taller objects
         if self.config.system is System.PREVIOUS:
             if self._remembered_free is None:
                 self._remembered_free = np.ones_like(free)
-            free = self._remembered_free
+            free, heights = self._remembered_free, None
         ox, oy = obj.top_mask_origin_xy_m
         grasp_px = (
             float((g.position_m[0] - ox) * 1000 / mm),
             float((oy - g.position_m[1]) * 1000 / mm),
         )
+        m = self.robot.model
+        # The palm's lower face above the tray floor when the object touches down (place()).
+        palm_floor_mm = 1000 * (g.tcp_height_m + self.config.place_drop_m + m.palm_offset_m)
         reply = self.robot.pack(
             PackRequest(
                 free_mask=NDArray.of(free),
@@ -625,6 +676,9 @@ class TidyupRun:
                 grasp_px=grasp_px,
                 grasp_axis_rad=float(-g.yaw_rad),
                 gripper_opening_mm=float(self._release_opening(g) * 1000),
+                palm_mm=(m.palm_size_m[0] * 1000, m.palm_size_m[1] * 1000),
+                palm_floor_height_mm=palm_floor_mm,
+                height_mm=heights,
                 tray_corners_world_m=tray.corners_world_m,
             )
         )
@@ -641,16 +695,7 @@ class TidyupRun:
             f"tray x {reply.x_mm:.0f} mm, y {reply.y_mm:.0f} mm, yaw "
             f"{math.degrees(reply.yaw_rad):.0f} deg ({reply.plan_ms:.0f} ms)",
         )
-        if self.config.system is System.PREVIOUS:
-            self._remember_placement(reply, obj, free, grasp_px)
-        return reply.world_x_m, reply.world_y_m, floor_z, tcp_yaw
-
-    def _remember_placement(
-        self, reply, obj: PerceivedObject, free: np.ndarray, grasp_px: tuple[float, float]
-    ) -> None:
-        """The previous system's bookkeeping: stamp the planned footprint into its own mask."""
-        mm = self.config.mm_per_px
-        placed = stamp_footprint(
+        self._planned_footprint = stamp_footprint(
             free.shape,
             obj.top_mask.numpy(),
             grasp_px,
@@ -658,7 +703,9 @@ class TidyupRun:
             reply.y_mm / mm - 0.5,
             reply.yaw_rad,
         )
-        self._remembered_free = free & ~placed
+        if self.config.system is System.PREVIOUS:
+            self._remembered_free = free & ~self._planned_footprint
+        return reply.world_x_m, reply.world_y_m, floor_z, tcp_yaw
 
     def _release_opening(self, g: TopGrasp) -> float:
         """How wide the fingers open to let go on the tray (the packer keeps this clear):
@@ -667,50 +714,87 @@ class TidyupRun:
 
     def place(self, g: TopGrasp, pose, tray: TrayReply) -> None:
         """From high above the spot (clear of everything on the tray) straight down to just
-        above contact, open only as wide as the packer's finger clearance, straight up."""
+        above contact, open only as wide as the packer's finger clearance, straight up.
+
+        For a spot in the far part of the tray the base first drives up to the table (the
+        Fetch cannot reach the far row near the tray floor from the storage pose: IK over the
+        tray grid, torso 0.3 m) and comes back after. The hand keeps pointing down all the
+        way over (a joint-space move would tilt it and what it holds). When the way down is
+        blocked higher than ``touch_down_tolerance_m`` above the plan (the hand met
+        something), the object is not let go in the air: the hand goes back up and the step
+        fails with the height."""
+        x, y, _, _ = pose
+        self._base_forward(self._closer_for(np.array([x, y])))
+        try:
+            self._place_here(g, pose)
+        finally:
+            self._base_forward(0.0)
+
+    def _closer_for(self, xy: np.ndarray) -> float:
+        """How much closer to the table the base stands to place at ``xy``: the spot's
+        distance beyond ``far_spot_m`` past the tray's centre, at most ``base_forward_max_m``."""
+        _, _, yaw = self.site.storage_pose
+        ahead = float(
+            np.dot(xy - np.array(self.site.tray_center_xy_m), [math.cos(yaw), math.sin(yaw)])
+        )
+        return float(np.clip(ahead - self.config.far_spot_m, 0.0, self.config.base_forward_max_m))
+
+    def _base_forward(self, forward_m: float) -> None:
+        """The base to the storage pose moved ``forward_m`` ahead (0: the storage pose)."""
+        sx, sy, yaw = self.site.storage_pose
+        bx, by, _ = self.robot.base_pose()
+        target = (sx + forward_m * math.cos(yaw), sy + forward_m * math.sin(yaw))
+        if math.hypot(bx - target[0], by - target[1]) > 0.005:
+            self.robot.drive(target[0], target[1], yaw, speed_m_s=0.2)
+
+    def _place_here(self, g: TopGrasp, pose) -> None:
         cfg = self.config
         x, y, floor_z, tcp_yaw = pose
         z = floor_z + g.tcp_height_m + cfg.place_drop_m
         high = self._carry_z(g)
         torso = cfg.carry_torso_m
-        r = self.robot.move_tcp(top_down_pose([x, y, high], tcp_yaw), duration_s=3.0, torso_m=torso)
-        if not r.ok:
+        r = self._straight(
+            [x, y, high], tcp_yaw, duration_s=3.0, torso_m=torso, from_free_space=True
+        )
+        if not r.ok and not r.reason.startswith("stopped"):  # no straight line: one move
+            above = top_down_pose([x, y, high], tcp_yaw)
+            r = self.robot.move_tcp(above, duration_s=3.0, torso_m=torso)
+        if not r.ok and not (0 < r.position_error_m < 0.03):
             raise StepFailed(f"above the placement: {r.reason}")
-        # Straight down: short joint-space segments keep the held object on the vertical
-        # (one long segment swings it on a curve into its neighbours or the rim).
-        steps = max(2, math.ceil((high - z) / 0.05))
-        for target_z in np.linspace(high, z, steps + 1)[1:]:
-            self.robot.move_tcp(
-                top_down_pose([x, y, target_z], tcp_yaw), duration_s=0.5, torso_m=torso
-            )
+        down = max(1.0, (high - z) / cfg.place_speed_m_s)
+        r = self._straight([x, y, z], tcp_yaw, duration_s=down, torso_m=torso, from_free_space=True)
+        if not r.ok and not r.reason.startswith("stopped"):  # no IK, or no path without a jump
+            raise StepFailed(f"the way down: {r.reason}")
+        if not r.ok:
+            left = self._hand()[0][2, 3] - z
+            if left > cfg.touch_down_tolerance_m:
+                self._straight([x, y, high], tcp_yaw, duration_s=down, torso_m=torso)
+                raise StepFailed(
+                    f"blocked {left * 100:.0f} cm above the placement (the hand met "
+                    f"something: {r.reason}); not let go"
+                )
         self.robot.gripper(self._release_opening(g), duration_s=0.8)
-        for target_z in np.linspace(z, high, steps + 1)[1:]:
-            self.robot.move_tcp(
-                top_down_pose([x, y, target_z], tcp_yaw), duration_s=0.4, torso_m=torso
-            )
+        self._straight([x, y, high], tcp_yaw, duration_s=down, torso_m=torso)
 
     def check(self, outcome: ObjectOutcome, obj, g: TopGrasp, pose) -> None:
         """Close the loop: look at the tray again and measure where the object went against
-        the plan (centroid of the newly occupied cells vs the planned grasp point)."""
-        before = self._last_free
+        the plan (:func:`placement_offset`: newly taken cells near the planned footprint)."""
+        before, planned = self._last_free, self._planned_footprint
         self._carry_pose(g)
         after = self.tray_state(outcome, tag="after")
-        new = before & ~after.free_mask.numpy() if before is not None else None
-        if new is None or new.sum() < 20:
+        if before is None or planned is None:
+            return
+        seen = placement_offset(before, after.free_mask.numpy(), planned, self.config.mm_per_px)
+        if seen is None:
             self._event(outcome.index, Step.CHECK, "info", "no new occupied cells seen")
             return
-        mm = self.config.mm_per_px
-        ys, xs = np.nonzero(new)
-        transform = fit_tray_transform(
-            after.corners_world_m.numpy(), width_mm=new.shape[1] * mm, depth_mm=new.shape[0] * mm
-        )
-        seen = tray_to_world(transform, (xs.mean() + 0.5) * mm, (ys.mean() + 0.5) * mm, 0.0)
-        err = 1000 * math.hypot(seen.x_m - pose[0], seen.y_m - pose[1])
+        err = seen.error_mm
         outcome.observed_error_mm = err
         verdict = "within" if err <= self.config.check_tolerance_mm else "beyond"
         self._event(
             outcome.index,
             Step.CHECK,
             "info",
-            f"seen {err:.0f} mm from the plan ({verdict} {self.config.check_tolerance_mm:g} mm)",
+            f"seen {err:.0f} mm from the plan ({verdict} {self.config.check_tolerance_mm:g} mm;"
+            f" {seen.coverage:.0%} of the planned footprint seen taken)",
         )

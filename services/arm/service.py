@@ -38,6 +38,10 @@ class ArmService(Service):
             model.urdf_path(), model.root_link, model.tcp_link, list(model.arm_joints)
         )
         self.settle_tol = settle_tol  # rad for revolute joints, m for the torso
+        # Not at the targets but moved less than still_tol over still_window_s of sim time:
+        # blocked (contact, a limit, a payload the drives cannot quite hold); the move ends.
+        self.still_window_s = 0.3
+        self.still_tol = 0.002
         # A path's neighbouring IK solutions may differ by this much per joint at most.
         self.max_path_step_rad = 0.8
         self._state: JointState | None = None
@@ -128,7 +132,7 @@ class ArmService(Service):
                 raise RpcError(
                     "timeout", f"the sim host did not finish joint command within {timeout_s} s"
                 )
-        last, still_since = None, None
+        window: list[tuple[float, np.ndarray]] = []  # (sim time, joints) over the last while
         while True:
             with self._state_event:
                 state = self._state
@@ -137,13 +141,14 @@ class ArmService(Service):
             if max(abs(q[n] - v) for n, v in targets.items()) <= tol:
                 return q
             vec, now = np.array([q[n] for n in targets]), state.header.stamp_s
-            if last is not None and np.max(np.abs(vec - last)) < 1e-4:
-                still_since = now if still_since is None else still_since
-                if now - still_since > 0.3:  # blocked (contact) or at a limit, in sim time
+            if not window or now > window[-1][0]:
+                window.append((now, vec))
+            while len(window) > 2 and now - window[1][0] >= self.still_window_s:
+                window.pop(0)
+            if now - window[0][0] >= self.still_window_s:
+                spread = np.ptp(np.stack([v for _, v in window]), axis=0).max()
+                if spread < self.still_tol:  # blocked (contact) or at a limit, in sim time
                     return q
-            else:
-                still_since = None
-            last = vec
             if time.monotonic() > deadline:
                 return q
             with self._state_event:

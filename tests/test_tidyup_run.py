@@ -187,3 +187,38 @@ def test_a_step_past_its_timeout_is_cut_off_and_the_arm_held(tmp_path) -> None:
         assert "done" not in grasp
     finally:
         stack.close()
+
+
+def test_an_object_off_its_plan_is_picked_up_and_put_back(tmp_path) -> None:
+    """The packer's world pose is 4 cm off its tray plan (as a bad tray-to-world fit would
+    be): the check sees the can beyond the tolerance, the robot picks it up from the tray and
+    puts it down moved back, and the second check finds it where the plan said."""
+    from services.packing.config import PackingConfig
+    from services.packing.service import plan
+
+    stack = Stack(_scene(tmp_path, ["tomato_soup_can"]), packing=False)
+
+    class OffPacker(Service):
+        def on_start(self) -> None:
+            self.serve(keys.packing_plan(), PackRequest, self.plan)
+
+        def plan(self, req: PackRequest) -> PackReply:
+            reply = plan(req, PackingConfig())
+            reply.world_x_m -= 0.04
+            return reply
+
+    packing = OffPacker("packing", session=stack.session).start()
+    try:
+        (outcome,) = stack.run()
+        assert outcome.placed and outcome.replaced, outcome
+        seen = [
+            float(e.detail.split(" mm")[0].split()[-1])
+            for e in stack.events
+            if e.step is Step.CHECK and e.phase == "info" and e.detail.startswith("seen")
+        ]
+        assert len(seen) == 2 and seen[0] > 30 and seen[1] < 15, seen
+        (can,) = score(stack.truth(), stack.catalog, load_trays()).values()
+        assert can.success, can
+    finally:
+        packing.stop()
+        stack.close()

@@ -34,6 +34,7 @@ import numpy as np
 from services.arm.kinematics import Chain
 from services.arm.messages import ArmReply
 from services.bus.codec import NDArray
+from services.packing.algorithm import fit_tray_transform, tray_to_world
 from services.packing.messages import PackRequest
 from services.perception.messages import PerceivedObject, TrayReply
 from services.perception.pointcloud import Plane
@@ -50,7 +51,7 @@ from services.tidyup.grasp import (
     stamp_footprint,
     top_down_pose,
 )
-from services.tidyup.placement_check import placement_offset
+from services.tidyup.placement_check import PlacementOffset, placement_offset
 from services.tidyup.site import SiteMap
 
 CARRY_OFFSET_M = (0.3, 0.45)  # hand position in the base frame while carrying (fwd, left)
@@ -77,6 +78,7 @@ class Step(enum.StrEnum):
     PACK = "pack"
     PLACE = "place"
     CHECK = "check"
+    REPLACE = "replace"
 
 
 @dataclass(kw_only=True)
@@ -99,7 +101,11 @@ class TidyupConfig:
     # the table (the Fetch's front is then 2 cm from the table's edge at most).
     far_spot_m: float = 0.03
     base_forward_max_m: float = 0.07
-    check_tolerance_mm: float = 15.0  # placement error that triggers a nudge
+    # Placement error seen by the check that makes the robot pick the object up and put it
+    # where it was planned (the measurement is good to about 10 mm: see placement_check.py),
+    # when at least this fraction of the planned footprint is seen taken.
+    check_tolerance_mm: float = 25.0
+    replace_min_coverage: float = 0.25
     step_timeout_s: float = 600.0  # wall time per step before the run gives the object up
     step_timeouts_s: dict[str, float] = field(default_factory=dict)  # per step name, overrides
     record_views: bool = True  # camera pictures for the run record (one render each)
@@ -123,6 +129,7 @@ class ObjectOutcome:
     placed: bool = False
     skipped_reason: str = ""
     adjusted: bool = False
+    replaced: bool = False  # the check found it off the plan and it was picked and put again
     sim_s: float = 0.0
     wall_s: float = 0.0
     step_sim_s: dict[str, float] = field(default_factory=dict)
@@ -165,7 +172,9 @@ class TidyupRun:
         self._wall0 = time.perf_counter()
         self._remembered_free: np.ndarray | None = None  # the previous system's tray state
         self._failed_at: list[np.ndarray] = []  # objects given up (not tried again)
-        self._last_free: np.ndarray | None = None
+        self._before_free: np.ndarray | None = None  # the tray mask before this placement
+        self._last_tray: TrayReply | None = None  # the latest tray view
+        self._held_grasp: TopGrasp | None = None  # the grasp of the object being placed
         self._planned_footprint: np.ndarray | None = None  # tray mask cells of the last plan
         self._held_tcp_height: float | None = None
         m = robot.model
@@ -255,16 +264,35 @@ class TidyupRun:
                 obj, support = self._timed(outcome, Step.ADJUST, self.adjust, outcome, obj, support)
                 outcome.adjusted = True
         grasp = self._timed(outcome, Step.GRASP, self.grasp, outcome, obj, support)
+        self._held_grasp = grasp
         self._timed(outcome, Step.TRANSPORT, self.transport, grasp)
         tray = self._timed(outcome, Step.TRAY, self.tray_state, outcome)
         pose = self._timed(outcome, Step.PACK, self.pack, outcome, obj, grasp, tray)
         self._timed(outcome, Step.PLACE, self.place, grasp, pose, tray)
         outcome.placed = True
-        if self.config.system is System.PROPOSED:
-            try:
-                self._timed(outcome, Step.CHECK, self.check, outcome, obj, grasp, pose)
-            except StepFailed:
-                pass  # the object is placed; a check that could not look is only reported
+        if self.config.system is not System.PROPOSED:
+            return
+        try:
+            seen = self._timed(outcome, Step.CHECK, self.check, outcome)
+        except StepFailed:
+            return  # the object is placed; a check that could not look is only reported
+        if seen is None or seen.error_mm <= self.config.check_tolerance_mm:
+            return
+        if seen.coverage < self.config.replace_min_coverage:
+            return  # not seen where it should be (fallen, hidden): nothing to pick up there
+        try:
+            self._timed(outcome, Step.REPLACE, self.replace, outcome, grasp, seen)
+        except StepFailed as exc:
+            if self.robot.gripper(0.0, duration_s=0.3).holding:  # picked, not put back
+                outcome.placed = False
+                outcome.skipped_reason = f"re-place: {exc.reason}"
+                self._set_aside()
+            self._retreat_arm()
+            return
+        try:
+            self._timed(outcome, Step.CHECK, self.check, outcome)
+        except StepFailed:
+            pass
 
     # --- steps ---------------------------------------------------------------------------
     def search(self, outcome: ObjectOutcome) -> np.ndarray | None:
@@ -508,7 +536,7 @@ class TidyupRun:
             for f in np.linspace(0.0, 1.0, n + 1)[1:]
         ]
         return self.robot.move_path(
-            poses, duration_s=duration_s, torso_m=torso_m, branch_from_end=from_free_space
+            poses, duration_s=float(duration_s), torso_m=torso_m, branch_from_end=from_free_space
         )
 
     def _tcp(self, q: dict[str, float]):
@@ -638,7 +666,9 @@ class TidyupRun:
         tx, ty = self.site.tray_center_xy_m
         self.robot.look_at([tx, ty, self.site.tray_top_z_m])
         reply = self.robot.tray(self.site.tray, self.config.mm_per_px)
-        self._last_free = reply.free_mask.numpy()
+        self._last_tray = reply
+        if tag == "before":
+            self._before_free = reply.free_mask.numpy()
         self.images(f"obj{outcome.index}_tray_mask_{tag}", reply.free_mask.numpy())
         self._view(f"obj{outcome.index}_tray_view_{tag}")
         return reply
@@ -776,18 +806,19 @@ class TidyupRun:
         self.robot.gripper(self._release_opening(g), duration_s=0.8)
         self._straight([x, y, high], tcp_yaw, duration_s=down, torso_m=torso)
 
-    def check(self, outcome: ObjectOutcome, obj, g: TopGrasp, pose) -> None:
+    def check(self, outcome: ObjectOutcome) -> PlacementOffset | None:
         """Close the loop: look at the tray again and measure where the object went against
         the plan (:func:`placement_offset`: newly taken cells near the planned footprint)."""
-        before, planned = self._last_free, self._planned_footprint
-        self._carry_pose(g)
+        before, planned = self._before_free, self._planned_footprint
+        assert self._held_grasp is not None
+        self._carry_pose(self._held_grasp)
         after = self.tray_state(outcome, tag="after")
         if before is None or planned is None:
-            return
+            return None
         seen = placement_offset(before, after.free_mask.numpy(), planned, self.config.mm_per_px)
         if seen is None:
             self._event(outcome.index, Step.CHECK, "info", "no new occupied cells seen")
-            return
+            return None
         err = seen.error_mm
         outcome.observed_error_mm = err
         verdict = "within" if err <= self.config.check_tolerance_mm else "beyond"
@@ -798,3 +829,64 @@ class TidyupRun:
             f"seen {err:.0f} mm from the plan ({verdict} {self.config.check_tolerance_mm:g} mm;"
             f" {seen.coverage:.0%} of the planned footprint seen taken)",
         )
+        return seen
+
+    def replace(self, outcome: ObjectOutcome, placed: TopGrasp, seen: PlacementOffset) -> None:
+        """Pick the object up where the check saw it and put it down moved by the error.
+
+        The object is found again in the last tray view (its points more than 2 cm above the
+        tray floor, so the rim stays out), grasped from above like any upright object, lifted
+        straight up and placed with the same straight-down path. It is not done when the
+        object no longer stands as it was placed (its top is not where the grasp expects)."""
+        cfg = self.config
+        tray = self._last_tray
+        assert tray is not None
+        corners = tray.corners_world_m.numpy()
+        floor_z = float(corners[:, 2].mean())
+        h, w = tray.free_mask.shape
+        transform = fit_tray_transform(
+            corners, width_mm=w * cfg.mm_per_px, depth_mm=h * cfg.mm_per_px
+        )
+        at = tray_to_world(transform, seen.seen_x_mm, seen.seen_y_mm, 0.0)
+        back = transform.matrix @ np.array([-seen.dx_mm, -seen.dy_mm])  # world m, seen -> plan
+        reply = self.robot.objects(cfg.mm_per_px, roi=(at.x_m, at.y_m, 0.08))
+        if not reply.objects:
+            raise StepFailed("the placed object is not seen again")
+        obj = nearest(reply.objects, (at.x_m, at.y_m))
+        pts = obj.points_world.numpy().astype(float)
+        pts = pts[pts[:, 2] > floor_z + 0.02]
+        floor = Plane(normal=np.array([0.0, 0.0, 1.0]), offset_m=-floor_z)
+        try:
+            g = plan_top_grasp(pts, floor, cfg.grasp)
+        except GraspError as exc:
+            raise StepFailed(f"no grasp: {exc}") from None
+        if abs(g.tcp_height_m - placed.tcp_height_m) > 0.03:
+            raise StepFailed("the object no longer stands as it was placed")
+        self._event(
+            outcome.index,
+            Step.REPLACE,
+            "info",
+            f"moving it {np.hypot(*back) * 1000:.0f} mm back to the plan",
+        )
+        target = (g.position_m[0] + back[0], g.position_m[1] + back[1], floor_z, g.yaw_rad)
+        self._base_forward(self._closer_for(np.array(target[:2])))
+        try:
+            torso, high = cfg.carry_torso_m, self._carry_z(g)
+            down = max(1.0, (high - g.position_m[2]) / cfg.place_speed_m_s)
+            self.robot.gripper(g.opening_m)
+            above = [g.position_m[0], g.position_m[1], high]
+            r = self._straight(
+                above, g.yaw_rad, duration_s=2.5, torso_m=torso, from_free_space=True
+            )
+            if r.ok:
+                r = self._straight(g.position_m, g.yaw_rad, duration_s=down, torso_m=torso)
+            if not r.ok:
+                raise StepFailed(f"down to the object: {r.reason}")
+            if not self.robot.gripper(0.0).holding:
+                raise StepFailed("the fingers closed empty")
+            self._held_tcp_height, self._held_grasp = g.tcp_height_m, g
+            self._straight(above, g.yaw_rad, duration_s=down, torso_m=torso)
+            self._place_here(g, target)
+        finally:
+            self._base_forward(0.0)
+        outcome.replaced = True

@@ -22,6 +22,8 @@ import numpy as np
 class PlacementOffset:
     dx_mm: float  # tray frame: seen centroid minus planned centroid
     dy_mm: float
+    seen_x_mm: float  # tray frame: the seen centroid
+    seen_y_mm: float
     seen_cells: int
     coverage: float  # fraction of the planned footprint seen taken
 
@@ -59,6 +61,8 @@ def placement_offset(
     return PlacementOffset(
         dx_mm=float(xs.mean() - px.mean()) * mm_per_px,
         dy_mm=float(ys.mean() - py.mean()) * mm_per_px,
+        seen_x_mm=(float(xs.mean()) + 0.5) * mm_per_px,
+        seen_y_mm=(float(ys.mean()) + 0.5) * mm_per_px,
         seen_cells=int(new.sum()),
         coverage=float((new & planned).sum() / planned.sum()),
     )

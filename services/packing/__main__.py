@@ -1,24 +1,9 @@
 """``python -m services.packing``: the packing service process."""
 
-from __future__ import annotations
-
-import logging
-
-import typer
-
-from services.bus.config import ConnectOption, from_cli
+from services.bus.process import service_app
 from services.packing.service import PackingService
 
-app = typer.Typer(add_completion=False)
-
-
-@app.command()
-def main(connect: ConnectOption = None, log_level: str = "INFO") -> None:
-    logging.basicConfig(
-        level=log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
-    )
-    PackingService(bus=from_cli(connect, connect_timeout_s=10.0)).run_forever()
-
+app = service_app(lambda bus: PackingService(bus=bus))
 
 if __name__ == "__main__":
     app()

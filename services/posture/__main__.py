@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 
 from services.bus.config import ConnectOption, ListenOption, Mode, ModeOption, from_cli
+from services.bus.process import setup_logging
 from services.posture.clip_verifier import ClipConfig, ClipVerifier
 from services.posture.service import PostureService
 
@@ -31,9 +32,7 @@ def main(
     device: str = typer.Option("auto", help="torch device for CLIP; auto = cuda if available."),
     log_level: str = typer.Option("INFO", help="Python logging level."),
 ) -> None:
-    logging.basicConfig(
-        level=log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
-    )
+    setup_logging(log_level)
     overrides = {"model_name": clip_model, "checkpoint": clip_checkpoint}
     config = ClipConfig.from_env(
         device=device, **{k: v for k, v in overrides.items() if v is not None}

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import logging
-
 import typer
 
 from services.bus.config import ConnectOption, ListenOption, Mode, from_cli
+from services.bus.process import setup_logging
 from services.bus.service import Service
 
 app = typer.Typer(add_completion=False)
@@ -16,9 +15,7 @@ app = typer.Typer(add_completion=False)
 def main(
     listen: ListenOption = None, connect: ConnectOption = None, log_level: str = "INFO"
 ) -> None:
-    logging.basicConfig(
-        level=log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
-    )
+    setup_logging(log_level)
     bus = from_cli(connect, listen, Mode.ROUTER)
     Service("router", bus=bus).run_forever()
 

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import logging
 import signal
 
 import typer
 
 from services.bus.config import ConnectOption, ListenOption, Mode, ModeOption, from_cli
+from services.bus.process import setup_logging
 from services.sim.host import SimHost, SimHostConfig
 
 app = typer.Typer(add_completion=False)
@@ -26,9 +26,7 @@ def main(
     mode: ModeOption = Mode.CLIENT,
     log_level: str = typer.Option("INFO", help="Python logging level."),
 ) -> None:
-    logging.basicConfig(
-        level=log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
-    )
+    setup_logging(log_level)
     bus = from_cli(connect, listen, mode, connect_timeout_s=10.0)
     host = SimHost(
         SimHostConfig(scene=scene, seed=seed, realtime_factor=realtime_factor, start_paused=paused),

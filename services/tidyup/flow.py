@@ -5,7 +5,8 @@ VERIFY (posture: geometry + CLIP) -> ADJUST (when not default: grasp, turn the b
 down, stand it on the storage table, look again, verify again) -> GRASP (top grasp from
 depth + mask, retries) -> TRANSPORT (to the storage table) -> TRAY (markerless corners, live
 tray mask) -> PACK (non-overlapping convolution) -> PLACE (from above, straight down,
-release, retreat) -> CHECK (re-observe the tray, compare with the plan) -> next. Every bus
+release, retreat) -> CHECK (re-observe the tray, compare with the plan; beyond the tolerance
+REPLACE: pick it up and put it back where planned, then CHECK again) -> next. Every bus
 call has a timeout, and each step has one (``step_timeout_s``, or its entry in
 ``step_timeouts_s``): at the deadline the step's current bus call or wait stops, the arm is
 held where it is, and the object is given up (set aside when it is in the hand). Each
@@ -270,12 +271,17 @@ class TidyupRun:
         pose = self._timed(outcome, Step.PACK, self.pack, outcome, obj, grasp, tray)
         self._timed(outcome, Step.PLACE, self.place, grasp, pose, tray)
         outcome.placed = True
-        if self.config.system is not System.PROPOSED:
-            return
+        if self.config.system is System.PROPOSED:
+            self._close_the_loop(outcome, grasp)
+
+    def _close_the_loop(self, outcome: ObjectOutcome, grasp: TopGrasp) -> None:
+        """CHECK; when the object is seen beyond the tolerance and still near its plan,
+        REPLACE it once and CHECK again. A check that cannot look is only reported (the
+        object is placed); a re-place that fails with the object in the hand sets it aside."""
         try:
             seen = self._timed(outcome, Step.CHECK, self.check, outcome)
         except StepFailed:
-            return  # the object is placed; a check that could not look is only reported
+            return
         if seen is None or seen.error_mm <= self.config.check_tolerance_mm:
             return
         if seen.coverage < self.config.replace_min_coverage:

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from services.arm.kinematics import Chain
+from services.arm.kinematics import Chain, IKConfig, solve_ik
 from services.arm.messages import ArmReply
 from services.bus.codec import NDArray
 from services.packing.algorithm import fit_tray_transform, tray_to_world
@@ -490,11 +490,20 @@ class TidyupRun:
     def _pick(self, g: TopGrasp, lift_m: float = 0.12) -> tuple[bool, str]:
         self.robot.gripper(g.opening_m)
         above = g.position_m + [0, 0, 0.12]
-        # The floor needs the torso down; a table top may need it up: the first that reaches.
-        for torso in (self.config.approach_torso_m, 0.2, 0.38):
-            r = self.robot.move_tcp(g.tcp_to_world(above), duration_s=3.0, torso_m=torso)
-            if r.ok or "no IK solution" not in r.reason:
-                break
+        # The floor needs the torso down; a table top may need it up: the first torso from
+        # which both the pre-grasp and the grasp pose have an IK solution (checked here with
+        # the same kinematics, before the arm moves).
+        torsos = (self.config.approach_torso_m, 0.2, 0.38)
+        torso = next(
+            (
+                t
+                for t in torsos
+                if self._reachable(g.tcp_to_world(above), t)
+                and self._reachable(g.tcp_to_world(), t)
+            ),
+            torsos[0],
+        )
+        r = self.robot.move_tcp(g.tcp_to_world(above), duration_s=3.0, torso_m=torso)
         if not r.ok:
             return False, f"pre-grasp: {r.reason}"
         r = self._straight(g.position_m, g.yaw_rad, duration_s=1.5, torso_m=torso)
@@ -544,6 +553,13 @@ class TidyupRun:
         return self.robot.move_path(
             poses, duration_s=float(duration_s), torso_m=torso_m, branch_from_end=from_free_space
         )
+
+    def _reachable(self, tcp_to_world: np.ndarray, torso_m: float) -> bool:
+        """Whether IK reaches the pose with the torso at ``torso_m``, the base where it is."""
+        q = self.robot.joints()
+        q[self.robot.model.torso_joint] = torso_m
+        rest = self.robot.model.ready_pose
+        return solve_ik(self._arm_chain, tcp_to_world, q, rest=rest, config=IKConfig()).ok
 
     def _tcp(self, q: dict[str, float]):
         return self._arm_chain.fk(q)

@@ -91,6 +91,7 @@ class TidyupConfig:
     mm_per_px: float = 2.0
     reach_m: float = 0.62  # object distance in front of the base for a pick
     approach_torso_m: float = 0.0
+    pick_hover_m: float = 0.22  # above the grasp point before going straight down to it
     carry_torso_m: float = 0.3
     # Object bottom above the table while carrying and over the tray: clears the tallest
     # object already there (the chips can, 25 cm).
@@ -503,10 +504,15 @@ class TidyupRun:
             ),
             torsos[0],
         )
-        r = self.robot.move_tcp(g.tcp_to_world(above), duration_s=3.0, torso_m=torso)
+        # Over the object high enough that the joint-space move there cannot dip into it (a
+        # 25 cm can is in the way of a sweep from the stowed hand), then straight down.
+        hover = g.position_m + [0, 0, self.config.pick_hover_m]
+        r = self.robot.move_tcp(g.tcp_to_world(hover), duration_s=3.0, torso_m=torso)
+        if not r.ok and "no IK" in r.reason:
+            r = self.robot.move_tcp(g.tcp_to_world(above), duration_s=3.0, torso_m=torso)
         if not r.ok:
             return False, f"pre-grasp: {r.reason}"
-        r = self._straight(g.position_m, g.yaw_rad, duration_s=1.5, torso_m=torso)
+        r = self._straight(g.position_m, g.yaw_rad, duration_s=2.0, torso_m=torso)
         if not r.ok:
             return False, f"descend: {r.reason}"
         closed = self.robot.gripper(0.0)

@@ -513,6 +513,8 @@ class TidyupRun:
         if not r.ok:
             return False, f"pre-grasp: {r.reason}"
         r = self._straight(g.position_m, g.yaw_rad, duration_s=2.0, torso_m=torso)
+        if not r.ok and not r.reason.startswith("stopped"):  # no straight line down: one move
+            r = self.robot.move_tcp(g.tcp_to_world(), duration_s=2.0, torso_m=torso)
         if not r.ok:
             return False, f"descend: {r.reason}"
         closed = self.robot.gripper(0.0)

@@ -674,6 +674,15 @@ class TidyupRun:
         tcp, hand_yaw = self._hand()
         top = [tcp[0, 3], tcp[1, 3], self._carry_z(g)]
         r = self._straight(top, hand_yaw, duration_s=2.5, torso_m=cfg.carry_torso_m)
+        if not r.ok and not r.reason.startswith("stopped"):
+            # No straight line up without a jump (the torso rises first and the hand starts
+            # low): two joint-space moves up instead.
+            for z in np.linspace(tcp[2, 3], top[2], 3)[1:]:
+                r = self.robot.move_tcp(
+                    top_down_pose([*top[:2], z], hand_yaw),
+                    duration_s=1.5,
+                    torso_m=cfg.carry_torso_m,
+                )
         if not r.ok:
             raise StepFailed(f"lifting: {r.reason}")
         if self._at_storage():  # picked from the storage table (after adjusting)

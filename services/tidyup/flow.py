@@ -825,7 +825,7 @@ class TidyupRun:
         r = self._straight(
             [x, y, high], tcp_yaw, duration_s=3.0, torso_m=torso, from_free_space=True
         )
-        if not r.ok and not r.reason.startswith("stopped"):  # no straight line: one move
+        if not r.ok and not (0 < r.position_error_m < 0.03):  # no straight line, or blocked
             above = top_down_pose([x, y, high], tcp_yaw)
             r = self.robot.move_tcp(above, duration_s=3.0, torso_m=torso)
         if not r.ok and not (0 < r.position_error_m < 0.03):

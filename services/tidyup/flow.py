@@ -888,32 +888,31 @@ class TidyupRun:
         )
         at = tray_to_world(transform, seen.seen_x_mm, seen.seen_y_mm, 0.0)
         back = transform.matrix @ np.array([-seen.dx_mm, -seen.dy_mm])  # world m, seen -> plan
-        reply = self.robot.objects(cfg.mm_per_px, roi=(at.x_m, at.y_m, 0.08))
-        if not reply.objects:
-            raise StepFailed("the placed object is not seen again")
-        obj = nearest(reply.objects, (at.x_m, at.y_m))
-        pts = obj.points_world.numpy().astype(float)
-        pts = pts[pts[:, 2] > floor_z + 0.02]
         floor = Plane(normal=np.array([0.0, 0.0, 1.0]), offset_m=-floor_z)
-        try:
-            g = plan_top_grasp(pts, floor, cfg.grasp)
-        except GraspError as exc:
-            raise StepFailed(f"no grasp: {exc}") from None
-        if abs(g.tcp_height_m - placed.tcp_height_m) > 0.03:
-            raise StepFailed("the object no longer stands as it was placed")
         self._event(
             outcome.index,
             Step.REPLACE,
             "info",
             f"moving it {np.hypot(*back) * 1000:.0f} mm back to the plan",
         )
-        target = (g.position_m[0] + back[0], g.position_m[1] + back[1], floor_z, g.yaw_rad)
-        self._base_forward(self._closer_for(np.array(target[:2])))
+        near = (at.x_m, at.y_m)
+        # The base drives closer for a far spot before the grasp: the object is near its plan.
+        self._base_forward(self._closer_for(np.array(near) + back))
         try:
-            torso, high = cfg.carry_torso_m, self._carry_z(g)
+            self._replace_grasp_and_place(outcome, near, back, floor, placed)
+        finally:
+            self._base_forward(0.0)
+        outcome.replaced = True
+
+    def _replace_grasp_and_place(self, outcome, near, back, floor: Plane, placed: TopGrasp) -> None:
+        cfg, torso = self.config, self.config.carry_torso_m
+        last = ""
+        for attempt in range(cfg.grasp_attempts):
+            g = self._replace_grasp(near, floor, placed)
+            high = self._carry_z(g)
             down = max(1.0, (high - g.position_m[2]) / cfg.place_speed_m_s)
-            self.robot.gripper(g.opening_m)
             above = [g.position_m[0], g.position_m[1], high]
+            self.robot.gripper(g.opening_m)
             r = self._straight(
                 above, g.yaw_rad, duration_s=2.5, torso_m=torso, from_free_space=True
             )
@@ -921,11 +920,36 @@ class TidyupRun:
                 r = self._straight(g.position_m, g.yaw_rad, duration_s=down, torso_m=torso)
             if not r.ok:
                 raise StepFailed(f"down to the object: {r.reason}")
-            if not self.robot.gripper(0.0).holding:
-                raise StepFailed("the fingers closed empty")
-            self._held_tcp_height, self._held_grasp = g.tcp_height_m, g
+            closed = self.robot.gripper(0.0)
+            if closed.holding:
+                break
+            # Open, up, and look again: a finger may have pushed it on the way down.
+            last = f"the fingers closed empty ({closed.opening_m * 1000:.0f} mm)"
+            self._event(outcome.index, Step.REPLACE, "info", f"attempt {attempt + 1}: {last}")
+            self.robot.gripper(g.opening_m)
             self._straight(above, g.yaw_rad, duration_s=down, torso_m=torso)
-            self._place_here(g, target)
-        finally:
-            self._base_forward(0.0)
-        outcome.replaced = True
+            self._carry_pose(g)  # out of the head camera's view of the tray
+            near = (g.position_m[0], g.position_m[1])
+        else:
+            raise StepFailed(f"grasp failed {cfg.grasp_attempts} times: {last}")
+        self._held_tcp_height, self._held_grasp = g.tcp_height_m, g
+        self._straight(above, g.yaw_rad, duration_s=down, torso_m=torso)
+        x, y = g.position_m[:2] + back
+        target = (x, y, -floor.offset_m, g.yaw_rad)
+        self._place_here(g, target)
+
+    def _replace_grasp(self, near_xy, floor: Plane, placed: TopGrasp) -> TopGrasp:
+        """A top grasp of the object on the tray nearest ``near_xy`` in a fresh view: its
+        points more than 2 cm above the tray floor (the rim stays out); refused when its top
+        is not where the placed object's was (it no longer stands as it was placed)."""
+        reply = self.robot.objects(self.config.mm_per_px, roi=(near_xy[0], near_xy[1], 0.08))
+        if not reply.objects:
+            raise StepFailed("the placed object is not seen again")
+        pts = nearest(reply.objects, near_xy).points_world.numpy().astype(float)
+        try:
+            g = plan_top_grasp(pts[pts[:, 2] > -floor.offset_m + 0.02], floor, self.config.grasp)
+        except GraspError as exc:
+            raise StepFailed(f"no grasp: {exc}") from None
+        if abs(g.tcp_height_m - placed.tcp_height_m) > 0.03:
+            raise StepFailed("the object no longer stands as it was placed")
+        return g

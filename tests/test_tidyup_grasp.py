@@ -89,6 +89,23 @@ def test_adjustment_grasps_the_far_end_and_turns_the_base_face_down() -> None:
     assert turned[2, 3] == pytest.approx(plan.drop_m + plan.set_down_clearance_m, abs=1e-9)
 
 
+@pytest.mark.parametrize("normal_deg", [-160, -110, -20, 20, 70, 125, 160])
+def test_adjustment_turn_leaves_the_gripper_z_axis_down_whichever_way_the_base_faces(
+    normal_deg,
+) -> None:
+    """The two closing-axis headings are the same grasp; the plan takes the one after whose
+    quarter turn the gripper's z axis points down (with the other, the base faces pointing to
+    the robot's left ended the turn with it up, and stood 2 of 8 times against 6 of 9)."""
+    a = math.radians(normal_deg)
+    axis = np.array([math.cos(a), math.sin(a), 0.0])
+    pts = cylinder_cloud(0.05, 0.14, axis, [1.0, 0.0, 0.05])
+    plan = plan_adjustment(pts, FLOOR, axis)
+    turned = plan.turned_pose(heading_rad=-math.pi / 2)
+    rot = turned[:3, :3] @ plan.grasp.tcp_to_world()[:3, :3].T
+    np.testing.assert_allclose(rot @ axis, [0, 0, -1], atol=1e-9)
+    assert turned[:3, 2] @ [0, 0, -1] == pytest.approx(1.0)
+
+
 def test_adjustment_grips_a_lying_bottle_on_its_body_not_its_cap() -> None:
     body = box_cloud((0.15, 0.058, 0.095), centre=(1.0, 0.0))  # lying: length along x
     cap = cylinder_cloud(0.016, 0.04, [1, 0, 0], [1.0 - 0.075 - 0.02, 0.0, 0.0475], n=600)

@@ -400,6 +400,10 @@ class TidyupRun:
             plan = plan_adjustment(points, support, n, cfg.grasp)
         except GraspError as exc:
             raise StepFailed(f"cannot adjust: {exc}") from None
+        # The grasp is at one end of the lying object, up to half its length from where the
+        # approach put it: the base drives so the grasp point is reach_m ahead, as for a pick.
+        gx, gy = plan.grasp.position_m[:2]
+        self.robot.drive(gx - cfg.reach_m, gy, 0.0)
         ok, why = self._pick(plan.grasp)
         if not ok:
             self.robot.gripper(cfg.grasp.max_opening_m)

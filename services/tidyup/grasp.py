@@ -197,7 +197,10 @@ def plan_adjustment(
     top = float(np.percentile(heights, 98))
     tcp_h = max(top - min(cfg.depth_m, top / 2), cfg.min_tcp_height_m)
     support_z = float((-support.offset_m - support.normal[:2] @ xy) / support.normal[2])
-    closing_yaw = wrap_half_turn(math.atan2(perp[1], perp[0]))
+    # Not wrapped: of the two closing-axis headings (the same grasp for a parallel gripper),
+    # the one along n x down, about which the quarter turn points the base face down, leaves
+    # the gripper's z axis pointing down after the turn rather than up.
+    closing_yaw = math.atan2(perp[1], perp[0])
     grasp = TopGrasp(
         position_m=np.array([xy[0], xy[1], support_z + tcp_h]),
         yaw_rad=closing_yaw,

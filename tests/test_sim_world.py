@@ -131,3 +131,35 @@ def test_trajectory_passes_its_via_points_at_rest_only_at_the_ends() -> None:
         assert min(abs(y), abs(x - 1.0)) < 1e-9
     step = np.linalg.norm(t.at(11.01) - t.at(10.99))
     assert step > 0.01
+
+
+def test_a_standing_can_a_little_off_vertical_settles_upright() -> None:
+    """A chips can (7.5 x 25 cm) let go 1.7 deg off vertical on the storage table settles
+    upright, as a real one does (with PhysX's persistent contact manifolds it rocked itself
+    over within 4 s), and its inertia is its own mass's (not the default density's)."""
+    import math
+
+    import sapien
+
+    world = build_world(load_scene("home_tidyup"), seed=0, with_robot=False)
+    name = next(n for n, (p, _) in world.objects.items() if p.type == "chips_can")
+    entity = world.objects[name][1]
+    body = entity.find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
+    r, h = 0.0375, 0.25
+    solid = body.mass * (3 * r * r + h * h) / 12  # a solid cylinder about a horizontal axis
+    assert body.mass == pytest.approx(0.205)
+    assert max(body.inertia) == pytest.approx(solid, rel=0.05)
+    top = world.furniture["storage_table"].top_z_m
+    tilt = math.radians(1.7)
+    entity.set_pose(
+        sapien.Pose(
+            [0.3, -1.6, top + h / 2 + 0.001], [math.cos(tilt / 2), math.sin(tilt / 2), 0, 0]
+        )
+    )
+    worst = 0.0
+    for _ in range(int(5.0 / world.dt_s)):
+        world.scene.step()
+        up = entity.pose.to_transformation_matrix()[:3, 2]
+        worst = max(worst, math.degrees(math.acos(min(1.0, abs(up[2])))))
+    assert worst < 3.0, f"tilted up to {worst:.1f} deg"
+    assert entity.pose.p[2] == pytest.approx(top + h / 2, abs=0.005)  # standing on the table

@@ -265,17 +265,31 @@ def _build_object(
         render_body.attach(shape)
     entity.add_component(render_body)
     body = b.build_physx_component()
+    # set_mass keeps the inertia computed at the default density (1000 kg/m^3): scale it too.
+    inertia_per_kg = np.asarray(body.inertia) / body.mass
     body.set_mass(model.mass_kg)
+    body.set_inertia(inertia_per_kg * model.mass_kg)
     entity.add_component(body)
     entity.set_pose(_pose(placed.rotation, placed.position_m))
     scene.add_entity(entity)
     return entity
 
 
+def _new_scene() -> sapien.Scene:
+    """A scene without PhysX's persistent contact manifolds (PCM). With them, a cylinder
+    standing on a flat face rocks itself over: a chips can left 1.7 deg off vertical on a
+    table tips over within 4 s (tilt 1.7, 3.4, 9.5, 90 deg at 1 s steps; a box the same size
+    settles flat); without, it settles upright. tests/test_sim_world.py keeps this."""
+    config = sapien.physx.get_scene_config()
+    config.enable_pcm = False
+    sapien.physx.set_scene_config(config)
+    return sapien.Scene()
+
+
 def build_world(spec: Scene, seed: int | None = None, with_robot: bool = True) -> World:
     seed = spec.seed if seed is None else seed
     catalog = load_catalog()
-    scene = sapien.Scene()
+    scene = _new_scene()
     scene.set_timestep(1.0 / spec.physics_hz)
     scene.set_ambient_light([0.45, 0.45, 0.45])
     scene.add_directional_light([0.3, 0.5, -1.0], [0.9, 0.9, 0.85], shadow=True, shadow_scale=4.0)

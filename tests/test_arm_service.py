@@ -119,14 +119,14 @@ def _line(a, b, n: int) -> NDArray:
 
 
 def test_path_keeps_the_hand_on_the_line_a_single_move_leaves(arm) -> None:
-    """30 cm sideways at a fixed height: through poses 3 cm apart the TCP stays within a few mm
+    """60 cm sideways at a fixed height: through poses 3 cm apart the TCP stays within a few mm
     of the straight line (sampled from the simulator while it moves); one joint-space move
-    between the same end poses strays from it."""
+    between the same end poses strays from it (over 30 cm it sometimes happened not to)."""
     import threading
 
     host, session = arm
     tcp = host.world.robot.links[FETCH.tcp_link]
-    a, b = np.array([0.55, 0.25, 0.45]), np.array([0.55, -0.05, 0.45])
+    a, b = np.array([0.55, 0.3, 0.45]), np.array([0.55, -0.3, 0.45])
 
     def deviation_during(goal, skill: str) -> tuple[ArmReply, float]:
         out: dict[str, ArmReply] = {}
@@ -154,14 +154,15 @@ def test_path_keeps_the_hand_on_the_line_a_single_move_leaves(arm) -> None:
         if start is b:
             break
         path, worst_path = deviation_during(
-            PathGoal(tcp_to_world=_line(a, b, 10), duration_s=2.0, torso_m=0.2), "move_path"
+            PathGoal(tcp_to_world=_line(a, b, 20), duration_s=3.0, torso_m=0.2), "move_path"
         )
         assert path.ok, path.reason
         assert worst_path < 0.006, worst_path
     single, worst_single = deviation_during(
-        PoseGoal(tcp_to_world=_pose(b), duration_s=2.0, torso_m=0.2), "move_pose"
+        PoseGoal(tcp_to_world=_pose(b), duration_s=3.0, torso_m=0.2), "move_pose"
     )
     assert single.ok
+    print(f"off the line: path {worst_path * 1000:.1f} mm, one move {worst_single * 1000:.1f} mm")
     assert worst_single > 2 * worst_path, (worst_single, worst_path)
 
 

@@ -51,7 +51,7 @@ def test_upright_can_is_grasped_across_its_diameter_below_the_top() -> None:
     g = plan_top_grasp(pts, FLOOR)
     assert g.width_m == pytest.approx(0.066, abs=0.004)
     assert g.height_m == pytest.approx(0.101, abs=0.003)
-    assert g.position_m[2] == pytest.approx(0.101 - 0.028, abs=0.004)
+    assert g.position_m[2] == pytest.approx(0.101 - GraspConfig().depth_m, abs=0.004)
     np.testing.assert_allclose(g.position_m[:2], [1.0, 0.2], atol=0.003)
 
 

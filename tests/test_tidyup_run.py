@@ -216,7 +216,8 @@ def test_an_object_off_its_plan_is_picked_up_and_put_back(tmp_path) -> None:
             for e in stack.events
             if e.step is Step.CHECK and e.phase == "info" and e.detail.startswith("seen")
         ]
-        assert len(seen) == 2 and seen[0] > 30 and seen[1] < 15, seen
+        tolerance = TidyupConfig().check_tolerance_mm
+        assert len(seen) == 2 and seen[0] > tolerance and seen[1] < 15, seen
         (can,) = score(stack.truth(), stack.catalog, load_trays()).values()
         assert can.success, can
     finally:

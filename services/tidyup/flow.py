@@ -31,6 +31,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
 
 from services.arm.kinematics import Chain, IKConfig, solve_ik
 from services.arm.messages import ArmReply
@@ -60,6 +61,11 @@ CARRY_OFFSET_M = (0.3, 0.45)  # hand position in the base frame while carrying (
 # beside the tray, whose outer half-width is ~0.2 m on a 0.8 m table.
 SET_DOWN_OFFSET_M = (0.68, 0.3)
 SET_DOWN_TORSO_M = 0.15
+
+
+def _yaw(tcp: np.ndarray) -> float:
+    """The world heading of a TCP pose's closing axis (its y column)."""
+    return math.atan2(tcp[1, 1], tcp[0, 1])
 
 
 class System(enum.StrEnum):
@@ -441,26 +447,104 @@ class TidyupRun:
         if not r.ok and not (0 < r.position_error_m < 0.03):
             raise StepFailed(f"turning the object: {r.reason}")
         last = ""
-        for side in (1.0, -1.0):
+        for side in self._set_down_sides():
             spot = self._beside_base(SET_DOWN_OFFSET_M[0], side * SET_DOWN_OFFSET_M[1])
             table = self.site.tray_top_z_m
-            # 2. Over the spot with the object's base 8 cm above the table, 3. down onto it.
-            above = plan.turned_pose(yaw, at_xy=spot, support_z_m=table + 0.08)
-            r = self.robot.move_tcp(above, duration_s=3.0, torso_m=torso)
-            if not r.ok and not (0 < r.position_error_m < 0.03):
+            # 2. Over the spot with the object's base as high above the table as when carried
+            # over the tray (a lower sweep there knocked a tall object off it), else 8 cm.
+            for lift in (cfg.carry_clearance_m, 0.08):
+                above = plan.turned_pose(yaw, at_xy=spot, support_z_m=table + lift)
+                high_torso = cfg.carry_torso_m if lift > 0.08 else torso
+                r = self.robot.move_tcp(above, duration_s=3.0, torso_m=high_torso)
+                if r.ok or 0 < r.position_error_m < 0.03:
+                    break
+            else:
                 last = r.reason
                 continue
-            down = plan.turned_pose(yaw, at_xy=spot, support_z_m=table)
-            self.robot.move_tcp(down, duration_s=1.5, torso_m=torso)
+            # 3. Straight down onto it (the torso lowers first), as one motion.
+            # Down until the object stands on the table (the last pose is a few mm below
+            # contact, so the arm stops there: let go from the clearance above, a chips can
+            # landed on its rim and rocked over).
+            below = -(plan.set_down_clearance_m + 0.004)
+            down = plan.turned_pose(yaw, at_xy=spot, support_z_m=table + below)
+            heights = np.linspace(lift, below, max(2, math.ceil(lift / 0.03)) + 1)[1:]
+            r = self.robot.move_path(
+                [plan.turned_pose(yaw, at_xy=spot, support_z_m=table + h) for h in heights],
+                duration_s=max(1.5, lift / cfg.place_speed_m_s),
+                torso_m=torso,
+                branch_from_end=True,
+            )
+            if not r.ok and not r.reason.startswith("stopped"):  # no straight path: one move
+                self.robot.move_tcp(down, duration_s=1.5, torso_m=torso)
+            down[:3, 3] = self._hand()[0][:3, 3]  # where it stopped
             self.robot.gripper(cfg.grasp.max_opening_m, duration_s=0.6)
-            back = down.copy()
-            back[:3, 3] -= 0.10 * down[:3, 0]  # out along the approach axis
-            self.robot.move_tcp(back, duration_s=1.2, torso_m=torso)
-            back[2, 3] += 0.1
-            self.robot.move_tcp(back, duration_s=1.0, torso_m=torso)
+            # The palm off the object first (it ends up touching it: the object shifts in
+            # the fingers when it turns), the open fingers straight up off its top end (they
+            # dragged a chips can over when backing out past it), then back out along the
+            # approach axis and up well above it before the hand points down again.
+            top = table + plan.grasp.length_m
+            up = max(down[2, 3], top) + 0.06
+            out = down[:3, 3] - 0.03 * down[:3, 0]
+            self._translate(down, out, 1.0, torso)
+            self._translate(down, [out[0], out[1], up], 1.5, torso)
+            back = down[:3, 3] - 0.15 * down[:3, 0]
+            self._translate(down, [back[0], back[1], max(up, top + 0.12)], 1.5, torso)
+            self._point_down(torso)
             self._event(outcome.index, Step.ADJUST, "info", f"set down turned, side {side:+.0f}")
             return spot, side
         raise StepFailed(f"setting the turned object down: {last}")
+
+    def _translate(self, pose: np.ndarray, xyz, duration_s: float, torso_m: float) -> ArmReply:
+        """The TCP from where it is straight to ``xyz``, keeping ``pose``'s orientation."""
+        tcp, _ = self._hand()
+        start, goal = tcp[:3, 3], np.asarray(xyz, float)
+        n = max(2, math.ceil(np.linalg.norm(goal - start) / 0.03))
+        poses = []
+        for f in np.linspace(0.0, 1.0, n + 1)[1:]:
+            p = pose.copy()
+            p[:3, 3] = start + f * (goal - start)
+            poses.append(p)
+        r = self.robot.move_path(poses, duration_s=duration_s, torso_m=torso_m)
+        if not r.ok and not r.reason.startswith("stopped"):
+            r = self.robot.move_tcp(poses[-1], duration_s=duration_s, torso_m=torso_m)
+        return r
+
+    def _point_down(self, torso_m: float, steps: int = 8) -> ArmReply:
+        """Turn the hand about the TCP until it points down, closing axis kept horizontal
+        (a joint-space move there swung the fingers through a chips can beside them)."""
+        tcp, yaw = self._hand()
+        goal = top_down_pose(tcp[:3, 3], yaw)
+        turn = Slerp([0.0, 1.0], Rotation.from_matrix([tcp[:3, :3], goal[:3, :3]]))
+        poses = []
+        for f in np.linspace(0.0, 1.0, steps + 1)[1:]:
+            p = goal.copy()
+            p[:3, :3] = turn([f]).as_matrix()[0]
+            poses.append(p)
+        r = self.robot.move_path(poses, duration_s=2.0, torso_m=torso_m)
+        if not r.ok and not r.reason.startswith("stopped"):
+            r = self.robot.move_tcp(goal, duration_s=2.0, torso_m=torso_m)
+        return r
+
+    def _set_down_sides(self, tall_m: float = 0.10) -> tuple[float, float]:
+        """Left of the tray first, unless the last tray view has objects taller than
+        ``tall_m`` nearer the left spot than the right one: the arm reaching for the spot, and
+        later for the object there, comes over the tray's near side and hit such an object."""
+        tray = self._last_tray
+        if tray is None or tray.height_mm is None:
+            return (1.0, -1.0)
+        rows, cols = np.nonzero(~tray.free_mask.numpy() & (tray.height_mm.numpy() > tall_m * 1e3))
+        if not len(rows):
+            return (1.0, -1.0)
+        mm = tray.mm_per_px
+        h, w = tray.free_mask.shape
+        t = fit_tray_transform(tray.corners_world_m.numpy(), width_mm=w * mm, depth_mm=h * mm)
+        tall = (t.matrix @ np.stack([(cols + 0.5) * mm, (rows + 0.5) * mm])).T + t.offset_m
+
+        def clearance(side: float) -> float:
+            spot = self._beside_base(SET_DOWN_OFFSET_M[0], side * SET_DOWN_OFFSET_M[1])
+            return float(np.min(np.linalg.norm(tall - spot, axis=1)))
+
+        return (1.0, -1.0) if clearance(1.0) >= clearance(-1.0) else (-1.0, 1.0)
 
     def grasp(self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane) -> TopGrasp:
         cfg = self.config
@@ -511,14 +595,32 @@ class TidyupRun:
         # Over the object high enough that the joint-space move there cannot dip into it (a
         # 25 cm can is in the way of a sweep from the stowed hand), then straight down.
         hover = g.position_m + [0, 0, self.config.pick_hover_m]
-        r = self.robot.move_tcp(g.tcp_to_world(hover), duration_s=3.0, torso_m=torso)
+        r = ArmReply(ok=False, reason="no IK")
+        if self._at_storage():
+            # Beside the tray (after an adjustment): up and over in straight lines, above
+            # everything on the tray (a joint-space move knocked a standing chips can off it).
+            hover[2] = max(hover[2], self._above_tray_z())
+            tcp, hand_yaw = self._hand()
+            r = self._straight(
+                [tcp[0, 3], tcp[1, 3], hover[2]],
+                hand_yaw,
+                duration_s=1.5,
+                torso_m=torso,
+                from_free_space=True,
+                fallback_moves=1,
+            )
+            if r.ok:
+                r = self._straight(
+                    hover, g.yaw_rad, duration_s=3.0, torso_m=torso, from_free_space=True
+                )
+        if not r.ok:
+            r = self.robot.move_tcp(g.tcp_to_world(hover), duration_s=3.0, torso_m=torso)
         if not r.ok and "no IK" in r.reason:
             r = self.robot.move_tcp(g.tcp_to_world(above), duration_s=3.0, torso_m=torso)
-        if not r.ok:
+        # Stopped a little short in free space is fine: the way down starts where the hand is.
+        if not r.ok and not (0 < r.position_error_m < 0.03):
             return False, f"pre-grasp: {r.reason}"
-        r = self._straight(g.position_m, g.yaw_rad, duration_s=2.0, torso_m=torso)
-        if not r.ok and not r.reason.startswith("stopped"):  # no straight line down: one move
-            r = self.robot.move_tcp(g.tcp_to_world(), duration_s=2.0, torso_m=torso)
+        r = self._straight(g.position_m, g.yaw_rad, duration_s=2.0, torso_m=torso, fallback_moves=1)
         if not r.ok:
             return False, f"descend: {r.reason}"
         closed = self.robot.gripper(0.0)
@@ -544,17 +646,22 @@ class TidyupRun:
         step_m: float = 0.03,
         step_rad: float = 0.15,
         from_free_space: bool = False,
+        fallback_moves: int = 0,
     ) -> ArmReply:
         """The TCP from where it is along a straight line to ``xyz``, pointing down, its yaw
         turned evenly on the way (the short way round): one motion through poses ``step_m``
         apart (a single joint-space move would swing the hand, and what it holds, on a curve).
         A torso change comes first (the arm service lifts it alone, moving the hand straight
-        up or down), so the line starts where the hand is after it."""
+        up or down), so the line starts where the hand is after it.
+
+        When the line has no IK solution or no path without a joint jump (not when the arm
+        stopped against something), ``fallback_moves`` joint-space moves through points
+        evenly along it are made instead (0: none, the reply says why)."""
         q = self.robot.joints()
         if torso_m is not None:
             q[self.robot.model.torso_joint] = torso_m
         tcp, _ = self._tcp(q)
-        hand_yaw = math.atan2(tcp[1, 1], tcp[0, 1])
+        hand_yaw = _yaw(tcp)
         start, goal = tcp[:3, 3], np.asarray(xyz, float)
         turn = math.remainder(yaw_rad - hand_yaw, 2 * math.pi)
         n = max(1, math.ceil(max(np.linalg.norm(goal - start) / step_m, abs(turn) / step_rad)))
@@ -562,9 +669,18 @@ class TidyupRun:
             top_down_pose(start + f * (goal - start), hand_yaw + f * turn)
             for f in np.linspace(0.0, 1.0, n + 1)[1:]
         ]
-        return self.robot.move_path(
+        r = self.robot.move_path(
             poses, duration_s=float(duration_s), torso_m=torso_m, branch_from_end=from_free_space
         )
+        if r.ok or r.reason.startswith("stopped") or not fallback_moves:
+            return r
+        for f in np.linspace(0.0, 1.0, fallback_moves + 1)[1:]:
+            r = self.robot.move_tcp(
+                top_down_pose(start + f * (goal - start), hand_yaw + f * turn),
+                duration_s=duration_s / fallback_moves,
+                torso_m=torso_m,
+            )
+        return r
 
     def _reachable(self, tcp_to_world: np.ndarray, torso_m: float) -> bool:
         """Whether IK reaches the pose with the torso at ``torso_m``, the base where it is."""
@@ -579,7 +695,7 @@ class TidyupRun:
     def _hand(self) -> tuple[np.ndarray, float]:
         """The TCP pose now (URDF FK of the joint state) and its yaw (closing-axis heading)."""
         tcp, _ = self._tcp(self.robot.joints())
-        return tcp, math.atan2(tcp[1, 1], tcp[0, 1])
+        return tcp, _yaw(tcp)
 
     def _beside_base(self, forward_m: float, left_m: float) -> np.ndarray:
         """A point given in the base frame (ahead, to the left), in world x, y."""
@@ -608,13 +724,14 @@ class TidyupRun:
             high = max(tcp[2, 3], z + 0.25)
             torso = self.config.carry_torso_m
             for target in ([tcp[0, 3], tcp[1, 3], high], [*spot, high], [*spot, z]):
-                r = self._straight(
-                    target, hand_yaw, duration_s=2.0, torso_m=torso, from_free_space=True
+                self._straight(
+                    target,
+                    hand_yaw,
+                    duration_s=2.0,
+                    torso_m=torso,
+                    from_free_space=True,
+                    fallback_moves=1,
                 )
-                if not r.ok and not r.reason.startswith("stopped"):  # no straight line
-                    self.robot.move_tcp(
-                        top_down_pose(target, hand_yaw), duration_s=2.0, torso_m=torso
-                    )
         except StepFailed:
             pass
 
@@ -664,11 +781,22 @@ class TidyupRun:
         (``side`` +1) or right (-1) of the base."""
         tcp, hand_yaw = self._hand()
         forward, left = CARRY_OFFSET_M
-        z = self.site.tray_top_z_m + 0.3
-        for target in (tcp[:3, 3] + [0, 0, 0.1], [*self._beside_base(forward, side * left), z]):
-            self.robot.move_tcp(
-                top_down_pose(target, hand_yaw), duration_s=2.0, torso_m=self.config.carry_torso_m
+        z = max(tcp[2, 3] + 0.1, self._above_tray_z())
+        # Up, then over in a straight line, above everything on the tray.
+        for target in ([tcp[0, 3], tcp[1, 3], z], [*self._beside_base(forward, side * left), z]):
+            self._straight(
+                target,
+                hand_yaw,
+                duration_s=2.0,
+                torso_m=self.config.carry_torso_m,
+                from_free_space=True,
+                fallback_moves=1,
             )
+
+    def _above_tray_z(self) -> float:
+        """A TCP height from which the hanging fingers clear the tallest object the tray
+        holds (the carry clearance, 28 cm over the table, plus 5 cm)."""
+        return self.site.tray_top_z_m + self.config.carry_clearance_m + 0.05
 
     def transport(self, g: TopGrasp) -> None:
         """Lift straight up (small steps keep the arm's configuration: no sweep through the
@@ -677,16 +805,11 @@ class TidyupRun:
         cfg = self.config
         tcp, hand_yaw = self._hand()
         top = [tcp[0, 3], tcp[1, 3], self._carry_z(g)]
-        r = self._straight(top, hand_yaw, duration_s=2.5, torso_m=cfg.carry_torso_m)
-        if not r.ok and not r.reason.startswith("stopped"):
-            # No straight line up without a jump (the torso rises first and the hand starts
-            # low): two joint-space moves up instead.
-            for z in np.linspace(tcp[2, 3], top[2], 3)[1:]:
-                r = self.robot.move_tcp(
-                    top_down_pose([*top[:2], z], hand_yaw),
-                    duration_s=1.5,
-                    torso_m=cfg.carry_torso_m,
-                )
+        # (No straight line up without a jump happens: the torso rises first and the hand
+        # starts low; then two joint-space moves up.)
+        r = self._straight(
+            top, hand_yaw, duration_s=2.5, torso_m=cfg.carry_torso_m, fallback_moves=2
+        )
         if not r.ok:
             raise StepFailed(f"lifting: {r.reason}")
         if self._at_storage():  # picked from the storage table (after adjusting)

@@ -37,8 +37,10 @@ class GraspConfig:
     max_opening_m: float = 0.14
     clearance_m: float = 0.02  # opening beyond the width before closing
     # Fetch: the finger pads reach 31 mm either side of the TCP along the approach; the palm
-    # starts 32 mm behind it. 28 mm below the top keeps the palm off the object.
-    depth_m: float = 0.028  # TCP below the object's top
+    # starts 32 mm behind it. 20 mm below the top keeps the palm 12 mm off the object (at
+    # 28 mm, 4 mm: an object shifting in the fingers met the palm, and the squeezed contact
+    # threw it metres away).
+    depth_m: float = 0.020  # TCP below the object's top
     min_tcp_height_m: float = 0.025  # TCP above the support (fingertips off the floor/tray)
     min_points: int = 30
 

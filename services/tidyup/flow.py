@@ -461,10 +461,9 @@ class TidyupRun:
             else:
                 last = r.reason
                 continue
-            # 3. Straight down onto it (the torso lowers first), as one motion.
-            # Down until the object stands on the table (the last pose is a few mm below
-            # contact, so the arm stops there: let go from the clearance above, a chips can
-            # landed on its rim and rocked over).
+            # 3. Straight down as one motion (the torso lowers first) until the object stands
+            # on the table: the last pose is a few mm below contact, so the arm stops there
+            # (let go from the clearance above, a chips can landed on its rim and rocked over).
             below = -(plan.set_down_clearance_m + 0.004)
             down = plan.turned_pose(yaw, at_xy=spot, support_z_m=table + below)
             heights = np.linspace(lift, below, max(2, math.ceil(lift / 0.03)) + 1)[1:]
@@ -595,7 +594,7 @@ class TidyupRun:
         # Over the object high enough that the joint-space move there cannot dip into it (a
         # 25 cm can is in the way of a sweep from the stowed hand), then straight down.
         hover = g.position_m + [0, 0, self.config.pick_hover_m]
-        r = ArmReply(ok=False, reason="no IK")
+        r = None
         if self._at_storage():
             # Beside the tray (after an adjustment): up and over in straight lines, above
             # everything on the tray (a joint-space move knocked a standing chips can off it).
@@ -613,7 +612,7 @@ class TidyupRun:
                 r = self._straight(
                     hover, g.yaw_rad, duration_s=3.0, torso_m=torso, from_free_space=True
                 )
-        if not r.ok:
+        if r is None or not r.ok:  # (the search area: one joint-space move from the stow)
             r = self.robot.move_tcp(g.tcp_to_world(hover), duration_s=3.0, torso_m=torso)
         if not r.ok and "no IK" in r.reason:
             r = self.robot.move_tcp(g.tcp_to_world(above), duration_s=3.0, torso_m=torso)

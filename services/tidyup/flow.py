@@ -447,7 +447,10 @@ class TidyupRun:
         if not r.ok and not (0 < r.position_error_m < 0.03):
             raise StepFailed(f"turning the object: {r.reason}")
         last = ""
-        for side in self._set_down_sides():
+        # The left of the tray first: the carry pose is on the left, and a joint-space move
+        # from a spot on the right to it swept the object picked there through the robot
+        # (trials where it was chosen by the tray's tall objects ended with objects thrown).
+        for side in (1.0, -1.0):
             spot = self._beside_base(SET_DOWN_OFFSET_M[0], side * SET_DOWN_OFFSET_M[1])
             table = self.site.tray_top_z_m
             # 2. Over the spot with the object's base as high above the table as when carried
@@ -523,27 +526,6 @@ class TidyupRun:
         if not r.ok and not r.reason.startswith("stopped"):
             r = self.robot.move_tcp(goal, duration_s=2.0, torso_m=torso_m)
         return r
-
-    def _set_down_sides(self, tall_m: float = 0.10) -> tuple[float, float]:
-        """Left of the tray first, unless the last tray view has objects taller than
-        ``tall_m`` nearer the left spot than the right one: the arm reaching for the spot, and
-        later for the object there, comes over the tray's near side and hit such an object."""
-        tray = self._last_tray
-        if tray is None or tray.height_mm is None:
-            return (1.0, -1.0)
-        rows, cols = np.nonzero(~tray.free_mask.numpy() & (tray.height_mm.numpy() > tall_m * 1e3))
-        if not len(rows):
-            return (1.0, -1.0)
-        mm = tray.mm_per_px
-        h, w = tray.free_mask.shape
-        t = fit_tray_transform(tray.corners_world_m.numpy(), width_mm=w * mm, depth_mm=h * mm)
-        tall = (t.matrix @ np.stack([(cols + 0.5) * mm, (rows + 0.5) * mm])).T + t.offset_m
-
-        def clearance(side: float) -> float:
-            spot = self._beside_base(SET_DOWN_OFFSET_M[0], side * SET_DOWN_OFFSET_M[1])
-            return float(np.min(np.linalg.norm(tall - spot, axis=1)))
-
-        return (1.0, -1.0) if clearance(1.0) >= clearance(-1.0) else (-1.0, 1.0)
 
     def grasp(self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane) -> TopGrasp:
         cfg = self.config

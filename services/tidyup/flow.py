@@ -786,8 +786,8 @@ class TidyupRun:
         cfg = self.config
         tcp, hand_yaw = self._hand()
         top = [tcp[0, 3], tcp[1, 3], self._carry_z(g)]
-        # (No straight line up without a jump happens: the torso rises first and the hand
-        # starts low; then two joint-space moves up.)
+        # When the straight line up has no path without a joint jump (the torso rises first
+        # and the hand starts low), two joint-space moves up instead.
         r = self._straight(
             top, hand_yaw, duration_s=2.5, torso_m=cfg.carry_torso_m, fallback_moves=2
         )
@@ -1012,7 +1012,16 @@ class TidyupRun:
             self._base_forward(0.0)
         outcome.replaced = True
 
-    def _replace_grasp_and_place(self, outcome, near, back, floor: Plane, placed: TopGrasp) -> None:
+    def _replace_grasp_and_place(
+        self,
+        outcome: ObjectOutcome,
+        near: tuple[float, float],
+        back: np.ndarray,
+        floor: Plane,
+        placed: TopGrasp,
+    ) -> None:
+        """Grasp the object seen near ``near`` (tried again, after a fresh look, when the
+        fingers close empty), lift it straight up and put it down moved by ``back`` (m)."""
         cfg, torso = self.config, self.config.carry_torso_m
         last = ""
         for attempt in range(cfg.grasp_attempts):

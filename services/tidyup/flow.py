@@ -470,14 +470,13 @@ class TidyupRun:
             below = -(plan.set_down_clearance_m + 0.004)
             down = plan.turned_pose(yaw, at_xy=spot, support_z_m=table + below)
             heights = np.linspace(lift, below, max(2, math.ceil(lift / 0.03)) + 1)[1:]
-            r = self.robot.move_path(
+            self._path(
                 [plan.turned_pose(yaw, at_xy=spot, support_z_m=table + h) for h in heights],
                 duration_s=max(1.5, lift / cfg.place_speed_m_s),
                 torso_m=torso,
+                fallback_s=1.5,
                 branch_from_end=True,
             )
-            if not r.ok and not r.reason.startswith("stopped"):  # no straight path: one move
-                self.robot.move_tcp(down, duration_s=1.5, torso_m=torso)
             down[:3, 3] = self._hand()[0][:3, 3]  # where it stopped
             self.robot.gripper(cfg.grasp.max_opening_m, duration_s=0.6)
             # The palm off the object first (it ends up touching it: the object shifts in
@@ -506,10 +505,7 @@ class TidyupRun:
             p = pose.copy()
             p[:3, 3] = start + f * (goal - start)
             poses.append(p)
-        r = self.robot.move_path(poses, duration_s=duration_s, torso_m=torso_m)
-        if not r.ok and not r.reason.startswith("stopped"):
-            r = self.robot.move_tcp(poses[-1], duration_s=duration_s, torso_m=torso_m)
-        return r
+        return self._path(poses, duration_s=duration_s, torso_m=torso_m)
 
     def _point_down(self, torso_m: float, steps: int = 8) -> ArmReply:
         """Turn the hand about the TCP until it points down, closing axis kept horizontal
@@ -522,9 +518,25 @@ class TidyupRun:
             p = goal.copy()
             p[:3, :3] = turn([f]).as_matrix()[0]
             poses.append(p)
-        r = self.robot.move_path(poses, duration_s=2.0, torso_m=torso_m)
+        return self._path(poses, duration_s=2.0, torso_m=torso_m)
+
+    def _path(
+        self,
+        poses: list[np.ndarray],
+        *,
+        duration_s: float,
+        torso_m: float,
+        fallback_s: float | None = None,
+        branch_from_end: bool = False,
+    ) -> ArmReply:
+        """One motion through ``poses``; when it has no IK solution or no path without a
+        joint jump (not when the arm stopped against something), one joint-space move to the
+        last pose instead (taking ``fallback_s``, default ``duration_s``)."""
+        r = self.robot.move_path(
+            poses, duration_s=duration_s, torso_m=torso_m, branch_from_end=branch_from_end
+        )
         if not r.ok and not r.reason.startswith("stopped"):
-            r = self.robot.move_tcp(goal, duration_s=2.0, torso_m=torso_m)
+            r = self.robot.move_tcp(poses[-1], duration_s=fallback_s or duration_s, torso_m=torso_m)
         return r
 
     def grasp(self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane) -> TopGrasp:

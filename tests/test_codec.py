@@ -207,3 +207,21 @@ def test_summarize_shows_arrays_as_dtype_and_shape() -> None:
 
 def test_summarize_shows_enum_values() -> None:
     assert codec.summarize(SimCommand(op=SimOp.PAUSE))["op"] == "pause"
+
+
+def test_numpy_scalars_travel_as_python_numbers() -> None:
+    """A float read out of an array (np.float64) in a request field: the CI failure of stop 7,
+    a re-place's region of interest built from a grasp position."""
+    from services.perception.messages import ObjectsRequest
+
+    msg = ObjectsRequest(mm_per_px=np.float32(2.0), roi=(np.float64(0.25), np.float64(-1.5), 0.08))
+    back = codec.decode(codec.encode(msg), ObjectsRequest)
+    assert back.roi == (0.25, -1.5, 0.08) and back.mm_per_px == 2.0
+    assert type(back.roi[0]) is float
+
+
+def test_other_unknown_types_are_still_refused() -> None:
+    from services.perception.messages import ObjectsRequest
+
+    with pytest.raises(NotImplementedError, match="complex"):
+        codec.encode(ObjectsRequest(mm_per_px=complex(1, 1)))  # type: ignore[arg-type]

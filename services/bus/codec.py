@@ -2,7 +2,7 @@
 
 Every message type derives from :class:`Message` (tagged, so a payload names its type and
 ``decode_any`` can read a key it does not know). numpy arrays travel as :class:`NDArray`:
-raw bytes plus dtype and shape, checked on decode. Decoding never trusts its input:
+raw bytes plus dtype and shape, checked on decode; numpy scalars as Python numbers. Decoding never trusts its input:
 anything malformed raises :class:`DecodeError`, which services count and drop.
 """
 
@@ -59,7 +59,14 @@ class Message(msgspec.Struct, tag=True, kw_only=True):
     """Base of every bus message. The tag is the class name."""
 
 
-_encoder = msgspec.msgpack.Encoder()
+def _numpy_scalar(obj: Any) -> Any:
+    """numpy scalars (``np.float64(0.1)`` from indexing an array) travel as Python numbers."""
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise NotImplementedError(f"Encoding objects of type {type(obj).__name__} is unsupported")
+
+
+_encoder = msgspec.msgpack.Encoder(enc_hook=_numpy_scalar)
 _decoders: dict[type, msgspec.msgpack.Decoder] = {}
 _registry: dict[str, type[Message]] = {}
 

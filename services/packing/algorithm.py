@@ -268,11 +268,18 @@ def _rectangle_px(
     )
 
 
+_PIXEL_SQUARE = np.array([(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)])
+
+
 def _fill_polygon(shape: tuple[int, int], corners_xy: np.ndarray) -> np.ndarray:
+    """Every cell the convex polygon touches (conservative rasterisation): the cells whose
+    centres lie in the polygon grown by a pixel square (the Minkowski sum), so each point of
+    the gripper's band or palm lies in a marked cell, never half a pixel outside all of them."""
+    grown = (corners_xy[:, None, :] + _PIXEL_SQUARE[None, :, :]).reshape(-1, 2)
     shift = 8
     out = np.zeros(shape, np.uint8)
-    pts = np.round(corners_xy * (1 << shift)).astype(np.int32)
-    cv2.fillPoly(out, [pts], 1, lineType=cv2.LINE_8, shift=shift)
+    pts = np.round(grown * (1 << shift)).astype(np.int32)
+    cv2.fillPoly(out, [cv2.convexHull(pts)], 1, lineType=cv2.LINE_8, shift=shift)
     return out
 
 

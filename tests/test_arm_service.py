@@ -178,3 +178,50 @@ def test_path_with_a_joint_jump_is_refused(arm) -> None:
         timeout_s=60,
     )
     assert not reply.ok and "jumps" in reply.reason
+
+
+def test_min_duration_keeps_each_joint_within_its_limit() -> None:
+    from services.arm.service import min_duration_s
+
+    # One joint 1 rad at 1 rad/s: the smoothstep's peak is 1.5 x the mean speed.
+    assert min_duration_s(np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([1.0, 1.0])) == 1.5
+    # Round a corner: 2 rad of path, the second joint limited to 0.5 rad/s.
+    corner = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    assert min_duration_s(corner, np.array([1.0, 0.5])) == pytest.approx(6.0)
+    assert min_duration_s(corner, np.array([np.inf, np.inf])) == 0.0
+    assert min_duration_s(np.zeros((3, 2)), np.array([1.0, 1.0])) == 0.0
+
+
+def test_a_fast_turn_of_the_hand_is_slowed_to_the_joint_speed_limits(arm) -> None:
+    """Half a turn of the hand about its approach axis asked for in 0.3 s: the move takes as
+    long as the wrist's speed limit needs (URDF 2.27 rad/s), and no arm joint, sampled in the
+    simulator while it moves, goes much faster than its limit."""
+    import threading
+
+    host, session = arm
+    robot = host.world.robot
+    chain = Chain.from_urdf(FETCH.urdf_path(), FETCH.root_link, FETCH.tcp_link, [])
+    names = list(FETCH.arm_joints)
+    limits = chain.velocity_limits(names)
+    idx = [robot.index(n) for n in names]
+    start = np.array([0.6, 0.0, 0.5])
+    goal = PoseGoal(tcp_to_world=_pose(start), duration_s=2.0, torso_m=0.2)
+    assert call(session, keys.arm_skill("move_pose"), goal, ArmReply, timeout_s=120).ok
+    turned = np.eye(4)
+    turned[:3, :3] = np.diag([-1.0, -1.0, 1.0]) @ TOP_DOWN  # a half turn about world z
+    turned[:3, 3] = start
+    out: dict[str, ArmReply] = {}
+    fast = PoseGoal(tcp_to_world=NDArray.of(turned), duration_s=0.3, torso_m=0.2)
+    worker = threading.Thread(
+        target=lambda: out.setdefault(
+            "r", call(session, keys.arm_skill("move_pose"), fast, ArmReply, timeout_s=120)
+        )
+    )
+    t0, worst = host._sim_time_s, 0.0
+    worker.start()
+    while worker.is_alive():
+        worst = max(worst, float((np.abs(robot.qvel()[idx]) / limits).max()))
+        worker.join(0.005)
+    assert out["r"].ok, out["r"].reason
+    assert host._sim_time_s - t0 > 1.5 * np.pi / limits[names.index("wrist_roll_joint")] * 0.9
+    assert worst < 1.2, f"a joint at {worst:.2f} x its speed limit"

@@ -163,3 +163,21 @@ def test_a_standing_can_a_little_off_vertical_settles_upright() -> None:
         worst = max(worst, math.degrees(math.acos(min(1.0, abs(up[2])))))
     assert worst < 3.0, f"tilted up to {worst:.1f} deg"
     assert entity.pose.p[2] == pytest.approx(top + h / 2, abs=0.005)  # standing on the table
+
+
+def test_the_wrist_roll_turns_more_than_a_full_turn_and_stops_there() -> None:
+    """The Fetch's roll joints are URDF "continuous": turned 9 rad (past 2 pi) the wrist
+    gets there and stays. Loaded as PhysX's wrapped revolute it spun on at 30-100 rad/s,
+    throwing what the hand held."""
+    world = build_world(load_scene("home_tidyup"), seed=0)
+    robot = world.robot
+    i = robot.index("wrist_roll_joint")
+    start = float(robot.qpos()[i])
+    robot.command(["wrist_roll_joint"], [start + 9.0], now_s=0.0, duration_s=3.0)
+    t = 0.0
+    for _ in range(int(4.0 / world.dt_s)):
+        t += world.dt_s
+        robot.update(t, world.dt_s)
+        world.scene.step()
+    assert float(robot.qpos()[i]) == pytest.approx(start + 9.0, abs=0.02)
+    assert abs(float(robot.qvel()[i])) < 0.1

@@ -7,6 +7,7 @@ iteration), restarts from several seeds, and prefers solutions near a rest postu
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +39,7 @@ class Joint:
     axis: np.ndarray
     lower: float
     upper: float
+    velocity: float = math.inf  # the URDF's speed limit (rad/s or m/s)
 
 
 @dataclass(kw_only=True)
@@ -80,6 +82,7 @@ class Chain:
             lower, upper = -np.inf, np.inf
             if jt in ("revolute", "prismatic") and lim is not None:
                 lower, upper = float(lim.get("lower", "-inf")), float(lim.get("upper", "inf"))
+            velocity = float(lim.get("velocity", "inf")) if lim is not None else math.inf
             joints.append(
                 Joint(
                     name=j.get("name"),
@@ -88,6 +91,7 @@ class Chain:
                     axis=axis / (np.linalg.norm(axis) or 1),
                     lower=lower,
                     upper=upper,
+                    velocity=velocity if velocity > 0 else math.inf,
                 )
             )
             link = j.find("parent").get("link")
@@ -109,6 +113,11 @@ class Chain:
     def limits(self, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
         by = {j.name: j for j in self.joints}
         return np.array([by[n].lower for n in names]), np.array([by[n].upper for n in names])
+
+    def velocity_limits(self, names: list[str]) -> np.ndarray:
+        """Per name, the joint's speed limit; infinite for a joint not on the chain."""
+        by = {j.name: j.velocity for j in self.joints}
+        return np.array([by.get(n, math.inf) for n in names])
 
     def fk(
         self, q: dict[str, float]

@@ -11,6 +11,9 @@ Zenoh's callback threads):
   between neighbouring IK solutions is refused)
 - ``arm/gripper``: GripperCommand -> ArmReply (``holding`` = fingers stopped on an object)
 - ``arm/stop``: Ack -> ArmReply (hold where the joints are now)
+
+A move takes the duration asked for, or longer where a joint would exceed its URDF speed
+limit (a branch change at the start of a path can swing the wrist several radians).
 """
 
 from __future__ import annotations
@@ -28,6 +31,22 @@ from services.bus.codec import NDArray
 from services.bus.messages import Ack, JointState, JointTargets, next_command_id
 from services.bus.rpc import QueuedServer, RpcError
 from services.bus.service import Service
+
+
+def min_duration_s(points: np.ndarray, velocity_limits: np.ndarray) -> float:
+    """The shortest duration of the sim host's trajectory through ``points`` (K x n joint
+    positions: start, via points, goal) that keeps every joint within its speed limit.
+
+    The trajectory runs along the polyline at a joint-space speed that is a smoothstep in
+    time: its peak is 1.5 x length / duration, and a joint's share of it on a segment is its
+    change there over the segment's length."""
+    steps = np.diff(points, axis=0)
+    lengths = np.linalg.norm(steps, axis=1)
+    moving = lengths > 0
+    if not moving.any():
+        return 0.0
+    share = (np.abs(steps[moving]) / lengths[moving, None]).max(axis=0)
+    return float(1.5 * lengths.sum() * (share / velocity_limits).max())
 
 
 class ArmService(Service):
@@ -157,6 +176,10 @@ class ArmService(Service):
     def _move_joints(
         self, targets: dict[str, float], duration_s: float, via: list[dict[str, float]] = ()
     ) -> dict[str, float]:
+        q = self.joints()
+        names = list(targets)
+        points = np.array([[p.get(n, q[n]) for n in names] for p in (q, *via, targets)])
+        duration_s = max(duration_s, min_duration_s(points, self.chain.velocity_limits(names)))
         command_id = self._send(targets, duration_s, via)
         return self._wait_settled(
             targets, command_id, timeout_s=30.0 + 10 * duration_s, tol=self.settle_tol

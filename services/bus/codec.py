@@ -2,8 +2,9 @@
 
 Every message type derives from :class:`Message` (tagged, so a payload names its type and
 ``decode_any`` can read a key it does not know). numpy arrays travel as :class:`NDArray`:
-raw bytes plus dtype and shape, checked on decode; numpy scalars as Python numbers. Decoding never trusts its input:
-anything malformed raises :class:`DecodeError`, which services count and drop.
+raw bytes plus dtype and shape, checked on decode; numpy scalars as Python numbers.
+Decoding never trusts its input: anything malformed raises :class:`DecodeError`, which
+services count and drop.
 """
 
 from __future__ import annotations

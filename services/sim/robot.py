@@ -246,7 +246,15 @@ def load_fetch(
 ) -> Robot:
     loader = scene.create_urdf_loader()
     loader.fix_root_link = True
-    art = loader.load(fetch_urdf_path())
+    builder = loader.load_file_as_articulation_builder(fetch_urdf_path())
+    for link in builder.link_builders:
+        # SAPIEN loads a URDF "continuous" joint (the Fetch's three roll joints) as PhysX's
+        # wrapped revolute: a drive target past about 2 pi makes the joint spin for ever
+        # (30-100 rad/s; a wrist wound that far by a few turns threw the held object off).
+        joint = link.joint_record
+        if joint.joint_type == "revolute" and not np.isfinite(np.asarray(joint.limits)).any():
+            joint.joint_type = "revolute_unwrapped"
+    art = builder.build()
     art.set_name("fetch")
     joints = art.get_active_joints()
     names = [j.name for j in joints]

@@ -69,3 +69,62 @@ def test_wrong_message_is_a_typed_error(packing) -> None:
 def test_request_rejects_a_non_boolean_mask() -> None:
     with pytest.raises(ValueError, match="free_mask must be bool"):
         _request(np.ones((10, 10), np.float32), np.ones((2, 2), bool))
+
+
+def _disc(d: int) -> np.ndarray:
+    r = (d - 1) / 2
+    yy, xx = np.mgrid[:d, :d]
+    return (xx - r) ** 2 + (yy - r) ** 2 <= r * r
+
+
+# A tray whose x runs along world -x: a plan at tray yaw 0 turns the object half a turn.
+TURNED_TRAY = np.array(
+    [[1.37, -0.145, 0.45], [1.0, -0.145, 0.45], [1.37, 0.145, 0.45], [1.0, 0.145, 0.45]]
+)
+
+
+def test_a_footprint_symmetric_about_the_grasp_turns_less_than_a_quarter_turn(packing) -> None:
+    """A can grasped at its centre: turned by the planned yaw or half a turn less, its
+    footprint (and the fingers' band and palm) is the same; the reply has the smaller turn.
+    An L-shaped object keeps the planned turn."""
+    disc = _disc(34)
+    ell = np.zeros((40, 40), bool)
+    ell[:, :10] = ell[30:, :] = True
+    for obj, grasp, symmetric in ((disc, (16.5, 16.5), True), (ell, (5.0, 20.0), False)):
+        reply = call(
+            packing,
+            keys.packing_plan(),
+            _request(
+                np.ones((145, 185), bool),
+                obj,
+                mm_per_px=2.0,
+                grasp_px=grasp,
+                gripper_opening_mm=90.0,
+                tray_corners_world_m=NDArray.of(TURNED_TRAY),
+            ),
+            PackReply,
+            timeout_s=10,
+        )
+        assert reply.feasible
+        from services.packing.algorithm import fit_tray_transform, tray_to_world
+
+        t = fit_tray_transform(TURNED_TRAY, width_mm=370, depth_mm=290)
+        planned = tray_to_world(t, reply.x_mm, reply.y_mm, reply.yaw_rad).yaw_rad
+        turn = np.angle(np.exp(1j * (reply.world_yaw_rad - planned)))
+        if symmetric:
+            assert abs(reply.world_yaw_rad) <= np.pi / 2 + 1e-9
+            assert min(abs(turn), abs(abs(turn) - np.pi)) < 1e-9  # the plan's, or half a turn off
+        else:
+            assert abs(turn) < 1e-9
+
+
+def test_half_turn_symmetry_is_about_the_given_point() -> None:
+    from services.packing.algorithm import half_turn_symmetric
+
+    box = np.ones((10, 20), bool)
+    assert half_turn_symmetric(box, (9.5, 4.5))
+    assert not half_turn_symmetric(box, (4.5, 4.5))  # off-centre: the turn moves it
+    assert half_turn_symmetric(_disc(33), (16.0, 16.0))
+    ell = np.zeros((20, 20), bool)
+    ell[:, :5] = ell[15:, :] = True
+    assert not half_turn_symmetric(ell, (10.0, 10.0))

@@ -335,6 +335,24 @@ def detect_symmetry(mask: np.ndarray, *, iou_threshold: float = 0.95) -> Symmetr
     return Symmetry.NONE
 
 
+def half_turn_symmetric(
+    mask: np.ndarray, about_xy: tuple[float, float], *, iou_threshold: float = 0.95
+) -> bool:
+    """Whether half a turn about ``about_xy`` (pixel x, y; a grasp point) maps ``mask`` onto
+    itself (IoU). Then the held object may turn by the planned yaw or half a turn less: the
+    footprint is the same, and so are the gripper's band and palm (centred on that point)."""
+    m = _as_mask(mask, "mask").astype(np.uint8)
+    ax, ay = about_xy
+    h, w = m.shape
+    # A canvas centred on the point, large enough for the mask turned about it.
+    reach = int(math.ceil(max(ax + 1, w - ax, ay + 1, h - ay))) + 1
+    x0, y0 = int(math.floor(ax)) - reach, int(math.floor(ay)) - reach
+    canvas = np.zeros((2 * reach + 2, 2 * reach + 2), np.uint8)
+    canvas[-y0 : -y0 + h, -x0 : -x0 + w] = m
+    turned = _rotate(canvas, (ax - x0, ay - y0), math.pi, cv2.INTER_NEAREST)
+    return _iou(canvas.astype(bool), turned.astype(bool)) >= iou_threshold
+
+
 def rotation_yaws_rad(step_deg: float, symmetry: Symmetry) -> np.ndarray:
     """The yaws searched: a full turn, half a turn (when the step divides 180 deg), or one."""
     if symmetry is Symmetry.CIRCULAR:

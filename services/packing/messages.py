@@ -48,5 +48,5 @@ class PackReply(Message):
     world_x_m: float | None = None  # set when the request gave the tray's corners
     world_y_m: float | None = None
     world_z_m: float | None = None
-    world_yaw_rad: float | None = None
+    world_yaw_rad: float | None = None  # the held object's world turn (see service.py)
     plan_ms: float = 0.0

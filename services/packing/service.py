@@ -1,18 +1,26 @@
 """The packing service: a queryable on ``keys.packing_plan`` that plans one placement.
 
 Thin wrapper: decode the masks, run :func:`plan_placement`, and when the request carries the
-tray's detected corners, convert the tray-frame pose to the world through them.
+tray's detected corners, convert the tray-frame pose to the world through them. The world
+yaw is the turn the held object makes; when half a turn about the grasp point maps its
+footprint onto itself, the smaller of the two turns (within a quarter turn).
 """
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 
 from services.bus import keys
 from services.bus.service import Service
-from services.packing.algorithm import fit_tray_transform, plan_placement, tray_to_world
+from services.packing.algorithm import (
+    fit_tray_transform,
+    half_turn_symmetric,
+    plan_placement,
+    tray_to_world,
+)
 from services.packing.config import GripperSpec, PackingConfig
 from services.packing.messages import PackReply, PackRequest
 
@@ -60,6 +68,10 @@ def plan(request: PackRequest, config: PackingConfig) -> PackReply:
         pose = tray_to_world(transform, p.x_mm, p.y_mm, p.yaw_rad)
         reply.world_x_m, reply.world_y_m = pose.x_m, pose.y_m
         reply.world_z_m, reply.world_yaw_rad = pose.z_m, pose.yaw_rad
+        if request.grasp_px is not None and half_turn_symmetric(
+            request.object_mask.numpy(), request.grasp_px, iou_threshold=cfg.symmetry_iou
+        ):
+            reply.world_yaw_rad = math.remainder(pose.yaw_rad, math.pi)  # the smaller turn
     return reply
 
 

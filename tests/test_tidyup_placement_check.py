@@ -26,6 +26,7 @@ def test_offset_of_a_shifted_object_in_mm() -> None:
     assert (seen.dx_mm, seen.dy_mm) == pytest.approx((6.0, 10.0))
     assert seen.error_mm == pytest.approx(np.hypot(6, 10))
     assert seen.coverage == pytest.approx((15 * 27) / (20 * 30))
+    assert seen.moved_coverage == pytest.approx(1.0)  # the plan moved by the offset: all of it
 
 
 def test_changes_far_from_the_plan_are_not_the_object() -> None:
@@ -47,3 +48,20 @@ def test_bad_inputs_are_rejected() -> None:
         placement_offset(tray_with(), tray_with()[:-1], PLANNED, 2.0)
     with pytest.raises(ValueError, match="empty"):
         placement_offset(tray_with(), tray_with(), np.zeros((145, 185), bool), 2.0)
+
+
+def test_a_can_4_cm_off_fills_its_moved_footprint_not_its_plan() -> None:
+    """A 67 mm can placed 40 mm off its plan covers about a quarter of the plan (the re-place
+    gate once read that as "not there") and all of its plan moved by the seen offset."""
+    yy, xx = np.mgrid[:145, :185]
+
+    def can(cx, cy):
+        return (xx - cx) ** 2 + (yy - cy) ** 2 <= 16.5**2  # 2 mm/px
+
+    planned = can(90.0, 70.0)
+    before = tray_with((0, 20, 0, 40))
+    after = before & ~can(110.0, 70.0)  # 20 px = 40 mm to the right
+    seen = placement_offset(before, after, planned, 2.0)
+    assert seen is not None and seen.error_mm == pytest.approx(40.0, abs=1.0)
+    assert seen.coverage < 0.3
+    assert seen.moved_coverage > 0.95

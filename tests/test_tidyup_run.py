@@ -210,7 +210,8 @@ def test_an_object_off_its_plan_is_picked_up_and_put_back(tmp_path) -> None:
     packing = OffPacker("packing", session=stack.session).start()
     try:
         (outcome,) = stack.run()
-        assert outcome.placed and outcome.replaced, outcome
+        why = [e.detail for e in stack.events if e.step in (Step.CHECK, Step.REPLACE) and e.detail]
+        assert outcome.placed and outcome.replaced, (outcome, why)
         seen = [
             float(e.detail.split(" mm")[0].split()[-1])
             for e in stack.events

@@ -111,7 +111,8 @@ class TidyupConfig:
     base_forward_max_m: float = 0.07
     # Placement error seen by the check that makes the robot pick the object up and put it
     # where it was planned (the measurement is good to about 10 mm: see placement_check.py),
-    # when at least this fraction of the planned footprint is seen taken.
+    # when at least this fraction of the planned footprint, moved by the seen offset, is seen
+    # taken (a fallen object that passes is refused by the re-grasp's height check).
     check_tolerance_mm: float = 25.0
     replace_min_coverage: float = 0.25
     step_timeout_s: float = 600.0  # wall time per step before the run gives the object up
@@ -291,8 +292,8 @@ class TidyupRun:
             return
         if seen is None or seen.error_mm <= self.config.check_tolerance_mm:
             return
-        if seen.coverage < self.config.replace_min_coverage:
-            return  # not seen where it should be (fallen, hidden): nothing to pick up there
+        if seen.moved_coverage < self.config.replace_min_coverage:
+            return  # not its footprint, moved (fallen, hidden): nothing to pick up there
         try:
             self._timed(outcome, Step.REPLACE, self.replace, outcome, grasp, seen)
         except StepFailed as exc:
@@ -986,7 +987,8 @@ class TidyupRun:
             Step.CHECK,
             "info",
             f"seen {err:.0f} mm from the plan ({verdict} {self.config.check_tolerance_mm:g} mm;"
-            f" {seen.coverage:.0%} of the planned footprint seen taken)",
+            f" {seen.coverage:.0%} of the planned footprint seen taken,"
+            f" {seen.moved_coverage:.0%} of it moved by the offset)",
         )
         return seen
 

@@ -526,18 +526,25 @@ class TidyupRun:
         poses: list[np.ndarray],
         *,
         duration_s: float,
-        torso_m: float,
+        torso_m: float | None,
+        fallback: list[np.ndarray] | None = None,
         fallback_s: float | None = None,
         branch_from_end: bool = False,
     ) -> ArmReply:
         """One motion through ``poses``; when it has no IK solution or no path without a
-        joint jump (not when the arm stopped against something), one joint-space move to the
-        last pose instead (taking ``fallback_s``, default ``duration_s``)."""
+        joint jump (not when the arm stopped against something), joint-space moves through
+        ``fallback`` instead (default: the last pose; [] for none, the reply says why),
+        taking ``fallback_s`` (default ``duration_s``) together."""
         r = self.robot.move_path(
             poses, duration_s=duration_s, torso_m=torso_m, branch_from_end=branch_from_end
         )
-        if not r.ok and not r.reason.startswith("stopped"):
-            r = self.robot.move_tcp(poses[-1], duration_s=fallback_s or duration_s, torso_m=torso_m)
+        if r.ok or r.reason.startswith("stopped"):
+            return r
+        targets = [poses[-1]] if fallback is None else fallback
+        for pose in targets:
+            r = self.robot.move_tcp(
+                pose, duration_s=(fallback_s or duration_s) / len(targets), torso_m=torso_m
+            )
         return r
 
     def grasp(self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane) -> TopGrasp:
@@ -659,22 +666,20 @@ class TidyupRun:
         start, goal = tcp[:3, 3], np.asarray(xyz, float)
         turn = math.remainder(yaw_rad - hand_yaw, 2 * math.pi)
         n = max(1, math.ceil(max(np.linalg.norm(goal - start) / step_m, abs(turn) / step_rad)))
-        poses = [
-            top_down_pose(start + f * (goal - start), hand_yaw + f * turn)
-            for f in np.linspace(0.0, 1.0, n + 1)[1:]
-        ]
-        r = self.robot.move_path(
-            poses, duration_s=float(duration_s), torso_m=torso_m, branch_from_end=from_free_space
+
+        def along(count: int) -> list[np.ndarray]:
+            return [
+                top_down_pose(start + f * (goal - start), hand_yaw + f * turn)
+                for f in np.linspace(0.0, 1.0, count + 1)[1:]
+            ]
+
+        return self._path(
+            along(n),
+            duration_s=float(duration_s),
+            torso_m=torso_m,
+            fallback=along(fallback_moves) if fallback_moves else [],
+            branch_from_end=from_free_space,
         )
-        if r.ok or r.reason.startswith("stopped") or not fallback_moves:
-            return r
-        for f in np.linspace(0.0, 1.0, fallback_moves + 1)[1:]:
-            r = self.robot.move_tcp(
-                top_down_pose(start + f * (goal - start), hand_yaw + f * turn),
-                duration_s=duration_s / fallback_moves,
-                torso_m=torso_m,
-            )
-        return r
 
     def _reachable(self, tcp_to_world: np.ndarray, torso_m: float) -> bool:
         """Whether IK reaches the pose with the torso at ``torso_m``, the base where it is."""

@@ -106,6 +106,20 @@ def test_top_down_grasp_lifts_the_can(arm) -> None:
     assert move(height + 0.25, 2.5).ok
     assert can.pose.p[2] > 0.2  # evaluator's view: the can left the floor with the hand
 
+    # The fingers are coupled (the Fetch's one-motor linkage): the can stays centred between
+    # them with the closing axis tilted 45 deg one way, then the other (uncoupled fingers, both
+    # at their force limit, let it slide 2 mm).
+    tcp = host.world.robot.links[FETCH.tcp_link]
+    for tilt_deg in (45.0, -45.0):
+        goal = _pose([x, y, height + 0.25]).numpy().copy()
+        c, s = np.cos(np.radians(tilt_deg)), np.sin(np.radians(tilt_deg))
+        goal[:3, :3] = np.array([[1, 0, 0], [0, c, -s], [0, s, c]]) @ goal[:3, :3]
+        turn = PoseGoal(tcp_to_world=NDArray.of(goal), duration_s=2.0, torso_m=0.0)
+        assert call(session, keys.arm_skill("move_pose"), turn, ArmReply, timeout_s=120).ok
+        t = tcp.entity_pose.to_transformation_matrix()
+        off_axis = float((np.asarray(can.pose.p) - t[:3, 3]) @ t[:3, 1])
+        assert abs(off_axis) < 0.0006, (tilt_deg, off_axis)
+
 
 def _line(a, b, n: int) -> NDArray:
     return NDArray.of(
@@ -225,3 +239,77 @@ def test_a_fast_turn_of_the_hand_is_slowed_to_the_joint_speed_limits(arm) -> Non
     assert out["r"].ok, out["r"].reason
     assert host._sim_time_s - t0 > 1.5 * np.pi / limits[names.index("wrist_roll_joint")] * 0.9
     assert worst < 1.2, f"a joint at {worst:.2f} x its speed limit"
+
+
+def _chain() -> Chain:
+    return Chain.from_urdf(
+        FETCH.urdf_path(), FETCH.root_link, FETCH.tcp_link, list(FETCH.arm_joints)
+    )
+
+
+def test_a_change_of_arm_configuration_keeps_the_hand_pointing_down() -> None:
+    """Two top-down hand poses solved in different arm configurations (IK from far-apart
+    seeds): a plain joint-space blend between them tips the hand far off pointing down; the
+    reconfiguration's waypoints (and the straight joint segments between them) keep it within
+    3 deg, its height changing evenly, and end exactly at the goal configuration."""
+    from services.arm.kinematics import reconfiguration, solve_ik
+
+    chain = _chain()
+    q0 = {j.name: 0.0 for j in chain.movable} | {FETCH.torso_joint: 0.3} | FETCH.ready_pose
+
+    def tilt_deg(q) -> float:
+        return float(np.degrees(np.arccos(np.clip(-chain.fk(q)[0][2, 0], -1, 1))))
+
+    def blend(a, b, f):
+        return {**a, **{n: a[n] + f * (b[n] - a[n]) for n in chain.active}}
+
+    rng = np.random.default_rng(1)
+    tested = 0
+    for trial in range(40):
+        a_xyz = [rng.uniform(0.4, 0.8), rng.uniform(-0.4, 0.4), rng.uniform(0.7, 1.1)]
+        b_xyz = [rng.uniform(0.4, 0.8), rng.uniform(-0.4, 0.4), rng.uniform(0.7, 1.1)]
+        a_yaw, b_yaw = rng.uniform(-3, 3), rng.uniform(-3, 3)
+        seed = {**q0, **{n: rng.uniform(-2, 2) for n in chain.active}}
+        ra = solve_ik(chain, _pose_at(a_xyz, a_yaw), q0, rest=FETCH.ready_pose)
+        rb = solve_ik(chain, _pose_at(b_xyz, b_yaw), seed, rest=FETCH.ready_pose)
+        if not (ra.ok and rb.ok):
+            continue
+        qa, qb = {**q0, **ra.q}, {**q0, **rb.q}
+        plain = max(tilt_deg(blend(qa, qb, f)) for f in np.linspace(0, 1, 41))
+        if plain < 30:
+            continue
+        waypoints = reconfiguration(chain, qa, qb)
+        if waypoints is None:  # joint limits in the way: the caller moves as before
+            continue
+        tested += 1
+        path = [qa] + [{**qa, **w} for w in waypoints]
+        assert all(abs(path[-1][n] - qb[n]) < 1e-9 for n in chain.active)
+        worst = max(
+            tilt_deg(blend(p, q, f))
+            for p, q in zip(path[:-1], path[1:], strict=True)
+            for f in np.linspace(0, 1, 5)
+        )
+        assert worst < 3.0, (trial, plain, worst)
+        z = [chain.fk(p)[0][2, 3] for p in path]
+        lo, hi = min(z[0], z[-1]), max(z[0], z[-1])
+        assert lo - 0.015 < min(z) and max(z) < hi + 0.015
+        if tested == 4:
+            break
+    assert tested == 4
+
+
+def _pose_at(xyz, yaw: float) -> np.ndarray:
+    from services.tidyup.grasp import top_down_pose
+
+    return top_down_pose(xyz, yaw)
+
+
+def test_only_the_folded_arm_counts_as_tucked() -> None:
+    """The untuck template runs only from the folded stow posture, not from a hand held high
+    beside the base with a wide shoulder pan (it swung a held object 65 deg there)."""
+    from services.sim.robot import STOW_QPOS
+
+    assert FETCH.is_tucked(STOW_QPOS)
+    carry = {**FETCH.ready_pose, "shoulder_pan_joint": 1.2, "shoulder_lift_joint": -0.3}
+    assert not FETCH.is_tucked(carry)
+    assert not FETCH.is_tucked({**STOW_QPOS, "elbow_flex_joint": 1.0})

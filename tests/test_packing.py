@@ -174,15 +174,15 @@ def test_too_big_object_names_its_size_and_the_rotations() -> None:
     assert not placement.feasible
     assert placement.reason == (
         "no feasible placement: object 412x120 mm does not fit in the 370x290 mm tray "
-        "in any of 36 rotations (half-turn symmetric) with 5 mm margin"
+        "in any of 36 rotations (half-turn symmetric) with 5 mm margin (12 mm to the walls)"
     )
 
 
 @pytest.mark.parametrize("search", [SearchMode.COARSE_TO_FINE, EXACT], ids=str)
 def test_long_object_fits_only_when_turned_upright_to_lying(search: SearchMode) -> None:
-    """350 x 30 mm presented vertically, tray 360 x 100 mm: 350 + 2 x 5 mm margin = 360."""
+    """350 x 30 mm presented vertically, tray 374 x 100 mm: 350 + 2 x 12 mm wall margin."""
     placement = plan_placement(
-        np.ones((100, 360), bool), rect(30, 350), config=PackingConfig(search=search)
+        np.ones((100, 374), bool), rect(30, 350), config=PackingConfig(search=search)
     )
     assert placement.feasible
     assert abs(abs(math.sin(placement.yaw_rad)) - 1) < 1e-9
@@ -205,6 +205,26 @@ def test_margin_is_kept_from_objects_and_walls() -> None:
     placement = plan_placement(free, obj, config=PackingConfig(margin_mm=5))
     assert placement.feasible
     assert clearance_to_occupied_px(free, object_points_in_tray(obj, placement)) > 5
+
+
+def test_walls_keep_their_own_wider_margin() -> None:
+    """A 40 x 30 mm box, not turned: a 64 x 54 mm tray holds it 12 mm from each wall, a 63 x 53
+    mm one does not; beside an object it keeps only the 5 mm margin."""
+    obj = rect(40, 30)
+    config = PackingConfig(margin_mm=5, wall_margin_mm=12, rotation_step_deg=360)
+    placement = plan_placement(np.ones((54, 64), bool), obj, config=config)
+    assert placement.feasible
+    rows, cols = np.nonzero(placement.footprint)
+    assert (rows.min(), cols.min(), rows.max(), cols.max()) == (12, 12, 41, 51)
+    assert not plan_placement(np.ones((53, 63), bool), obj, config=config).feasible
+    # Between the left wall and an object: 12 mm from the wall and 5 from the object fits.
+    free = np.ones((60, 120), bool)
+    free[:, 12 + 40 + 5 :] = False
+    assert plan_placement(free, obj, config=config).feasible
+    free[:, 12 + 40 + 4 :] = False
+    assert not plan_placement(free, obj, config=config).feasible
+    with pytest.raises(ValueError, match="wall_margin_mm"):
+        PackingConfig(margin_mm=5, wall_margin_mm=4)
 
 
 # --- gripper clearance --------------------------------------------------------------------------
@@ -233,12 +253,12 @@ def test_gripper_clearance_rejects_a_squeezed_placement() -> None:
 
 
 def test_fingers_may_overhang_the_tray_walls() -> None:
-    """A 50 x 50 mm empty tray: the object fits, the 70 mm finger band sticks out over the rim."""
-    placement = plan_placement(np.ones((50, 50), bool), rect(30, 30), gripper=GRIPPER)
+    """A 54 x 54 mm empty tray: the object fits, the 70 mm finger band sticks out over the rim."""
+    placement = plan_placement(np.ones((54, 54), bool), rect(30, 30), gripper=GRIPPER)
     assert placement.feasible
     band = placement.clearance
     assert band[:, 0].any() or band[0, :].any()  # reaches the rim
-    assert not (placement.footprint & ~np.ones((50, 50), bool)).any()
+    assert not (placement.footprint & ~np.ones((54, 54), bool)).any()
 
 
 def test_fingers_keep_clear_of_neighbours() -> None:
@@ -360,15 +380,16 @@ def test_bottom_left_packs_into_the_anchor_corner(corner: Corner) -> None:
     rows, cols = np.nonzero(placement.footprint)
     top = corner in (Corner.TOP_LEFT, Corner.TOP_RIGHT)
     left = corner in (Corner.TOP_LEFT, Corner.BOTTOM_LEFT)
-    assert (rows.min() if top else 99 - rows.max()) == 5
-    assert (cols.min() if left else 149 - cols.max()) == 5
+    assert (rows.min() if top else 99 - rows.max()) == 12  # the wall margin
+    assert (cols.min() if left else 149 - cols.max()) == 12
     assert rows.max() - rows.min() + 1 == 20  # lying flat along the depth wall
 
 
 def test_most_contact_nestles_against_an_object() -> None:
     free = np.ones((120, 160), bool)
     free[40:80, 60:100] = False
-    config = PackingConfig(scoring=ScoringRule.MOST_CONTACT)
+    # The contact ring lies just outside the 5 mm margin: walls count with a wall margin as wide.
+    config = PackingConfig(scoring=ScoringRule.MOST_CONTACT, wall_margin_mm=5.0)
     placement = plan_placement(free, rect(20, 20), config=config)
     gap = clearance_to_occupied_px(free, object_points_in_tray(rect(20, 20), placement))
     assert 5 < gap <= 5 + config.contact_ring_mm + 1
@@ -462,7 +483,7 @@ def test_world_pose_of_a_planned_placement() -> None:
     placement = plan_placement(np.ones((290, 370), bool), disc(66))
     pose = tray_to_world(transform, placement.x_mm, placement.y_mm, placement.yaw_rad)
     np.testing.assert_allclose(
-        (pose.x_m, pose.y_m, pose.z_m, pose.yaw_rad), (0.038, 0.038, 0.0, 0.0), atol=1e-12
+        (pose.x_m, pose.y_m, pose.z_m, pose.yaw_rad), (0.045, 0.045, 0.0, 0.0), atol=1e-12
     )
 
 

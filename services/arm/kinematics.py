@@ -271,3 +271,87 @@ def _dls(chain, target, q_fixed, names, q0, lo, hi, rest_v, cfg: IKConfig) -> IK
         rotation_error_rad=float(np.linalg.norm(err[3:])),
         iterations=cfg.max_iterations,
     )
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _slerp_axis(a: np.ndarray, b: np.ndarray, f: float) -> np.ndarray:
+    angle = math.acos(float(np.clip(a @ b, -1.0, 1.0)))
+    if angle < 1e-6:
+        return a.copy()
+    if math.pi - angle < 1e-6:  # opposite: no unique great circle; interpolate linearly
+        v = (1 - f) * a + f * b
+        return v / (np.linalg.norm(v) or 1.0)
+    return (math.sin((1 - f) * angle) * a + math.sin(f * angle) * b) / math.sin(angle)
+
+
+def reconfiguration(
+    chain: Chain,
+    q_from: dict[str, float],
+    q_to: dict[str, float],
+    *,
+    step_rad: float = 0.1,
+    axis_tol_rad: float = math.radians(3.0),
+    height_tol_m: float = 0.01,
+    iterations: int = 30,
+    damping: float = 0.02,
+) -> list[dict[str, float]] | None:
+    """Joint-space waypoints from ``q_from`` to ``q_to`` (of ``chain.active``) along which the
+    tip's approach axis (its x axis) turns evenly from its start direction to its end one and
+    its height changes evenly, its position across and its turn about that axis left free.
+
+    A plain joint-space move between two configurations that both hold a hand pointing down
+    can swing it far off pointing down on the way (a change of arm configuration: up to
+    66 deg measured), and an object held in the fingers pivots in them. Each waypoint is the
+    even joint-space blend of the two ends, ``step_rad`` apart at most, projected onto those
+    two constraints by damped least squares from the waypoint before (the smallest joint
+    change that meets them). None when a waypoint cannot be projected within the tolerances
+    (joint limits in the way): the caller moves in joint space as before."""
+    names = chain.active
+    lo, hi = chain.limits(names)
+    a = np.array([q_from.get(n, 0.0) for n in names])
+    b = np.array([q_to.get(n, q_from.get(n, 0.0)) for n in names])
+    fixed = {**q_from}
+    tip_a, _ = chain.fk(q_from)
+    tip_b, _ = chain.fk({**q_from, **dict(zip(names, b, strict=True))})
+    axis_a, axis_b = tip_a[:3, 0], tip_b[:3, 0]
+    z_a, z_b = tip_a[2, 3], tip_b[2, 3]
+    count = max(1, math.ceil(np.max(np.abs(b - a)) / step_rad))
+    waypoints: list[dict[str, float]] = []
+    v = a.copy()
+    for f in np.linspace(0.0, 1.0, count + 1)[1:]:
+        if f == 1.0:
+            waypoints.append(dict(zip(names, b.tolist(), strict=True)))
+            break
+        blend = a + f * (b - a)
+        # Follow the blend's step from the projected waypoint before (stays on one branch).
+        v = np.clip(v + (blend - a - (f - 1.0 / count) * (b - a)), lo, hi)
+        want_axis, want_z = _slerp_axis(axis_a, axis_b, f), z_a + f * (z_b - z_a)
+        for _ in range(iterations):
+            q = {**fixed, **dict(zip(names, v, strict=True))}
+            tip, jac = chain.jacobian(q, names)
+            axis = tip[:3, 0]
+            err = np.r_[want_axis - axis, want_z - tip[2, 3]]
+            angle = math.acos(float(np.clip(axis @ want_axis, -1.0, 1.0)))
+            if angle < axis_tol_rad / 3 and abs(err[3]) < height_tol_m / 3:
+                break
+            jc = np.vstack([-_skew(axis) @ jac[3:], jac[2:3, :]])
+            # Pull toward the blend in the constraints' null space: a smooth, short path.
+            jjt = jc @ jc.T + damping**2 * np.eye(4)
+            pinv = jc.T @ np.linalg.solve(jjt, np.eye(4))
+            dq = pinv @ err + 0.2 * (np.eye(len(v)) - pinv @ jc) @ (blend - v)
+            v = np.clip(v + np.clip(dq, -0.2, 0.2), lo, hi)
+        q = {**fixed, **dict(zip(names, v, strict=True))}
+        tip, _ = chain.fk(q)
+        angle = math.acos(float(np.clip(tip[:3, 0] @ want_axis, -1.0, 1.0)))
+        if angle > axis_tol_rad or abs(tip[2, 3] - want_z) > height_tol_m:
+            return None
+        waypoints.append(dict(zip(names, v.tolist(), strict=True)))
+    # The last projected waypoint must lead to the end without a jump of its own.
+    if len(waypoints) > 1:
+        last = np.array([waypoints[-2][n] for n in names])
+        if np.max(np.abs(b - last)) > 2 * step_rad:
+            return None
+    return waypoints

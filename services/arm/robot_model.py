@@ -26,14 +26,20 @@ class RobotModel:
     # Semi-static path template out of the tucked (stowed) posture: joint-space waypoints
     # checked in the sim to clear the base and torso (no contacts on the way).
     untuck_path: tuple[dict[str, float], ...] = ()
-    tucked_pan_rad: float = 0.8  # shoulder pan beyond this: the arm is folded at the side
+    # The folded posture beside the body (the sim's stow); the arm is in it when each of
+    # these joints is within ``tucked_tol_rad`` of it (a hand held up beside the base with a
+    # wide shoulder pan is not: the untuck template from there swung a held object 65 deg).
+    tucked_pose: dict[str, float] = field(default_factory=dict)
+    tucked_tol_rad: float = 0.3
     # The palm (the gripper body behind the fingers) seen along the approach: its length along
     # the fingers' closing axis, its width across, and how far behind the TCP it starts.
     palm_size_m: tuple[float, float] = (0.0, 0.0)
     palm_offset_m: float = 0.0
 
     def is_tucked(self, q: dict[str, float]) -> bool:
-        return abs(q.get(self.arm_joints[0], 0.0)) > self.tucked_pan_rad
+        return bool(self.tucked_pose) and all(
+            abs(q.get(n, 0.0) - v) <= self.tucked_tol_rad for n, v in self.tucked_pose.items()
+        )
 
     def urdf_path(self) -> str:
         path = importlib.resources.files(self.package) / self.urdf
@@ -87,6 +93,12 @@ FETCH = RobotModel(
         "forearm_roll_joint": 0.0,
         "wrist_flex_joint": 0.9,
         "wrist_roll_joint": 0.0,
+    },
+    tucked_pose={
+        "shoulder_pan_joint": 1.32,
+        "shoulder_lift_joint": 1.40,
+        "elbow_flex_joint": 1.72,
+        "wrist_flex_joint": 1.66,
     },
     untuck_path=(
         {"shoulder_lift_joint": -0.6, "elbow_flex_joint": 1.72, "wrist_flex_joint": 1.66},

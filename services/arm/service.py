@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from services.arm.kinematics import Chain, IKConfig, solve_ik
+from services.arm.kinematics import Chain, IKConfig, reconfiguration, solve_ik
 from services.arm.messages import ArmReply, GripperCommand, PathGoal, PoseGoal
 from services.arm.robot_model import FETCH, RobotModel
 from services.bus import keys
@@ -63,6 +63,8 @@ class ArmService(Service):
         self.still_tol = 0.002
         # A path's neighbouring IK solutions may differ by this much per joint at most.
         self.max_path_step_rad = 0.8
+        # A move to a configuration farther than this (any joint) keeps the hand's pointing.
+        self.reconfigure_above_rad = 0.2
         self._state: JointState | None = None
         self._state_event = threading.Condition()
         self._servers: list[QueuedServer] = []
@@ -246,6 +248,12 @@ class ArmService(Service):
         if goal.torso_m is not None and abs(self.joints()[torso] - goal.torso_m) > 0.005:
             # Torso first, arm second: moving both at once sweeps the arm through the base.
             self._move_joints({torso: goal.torso_m}, 1.5)
+        # The way to the first pose (all of a single-pose move): the hand keeps pointing as
+        # it turns evenly toward the goal's direction, not swung by a plain joint-space move.
+        now = self.joints()
+        if max(abs(solutions[0][n] - now[n]) for n in solutions[0]) > self.reconfigure_above_rad:
+            lead = reconfiguration(self.chain, now, {**now, **solutions[0]})
+            solutions = (lead or solutions[:1]) + solutions[1:]
         q = self._move_joints(solutions[-1], goal.duration_s, via=solutions[:-1])
         tip, _ = self.chain.fk(q)
         err = float(np.linalg.norm(tip[:3, 3] - poses[-1][:3, 3]))

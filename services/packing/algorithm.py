@@ -14,8 +14,9 @@ Frames and units
     (clockwise on screen, since y points down).
 
 Feasibility
-    The object dilated by the margin (a disc of ``margin_mm``) must lie inside the array and on free
-    cells, so every placed cell keeps more than the margin from walls and other objects. With a
+    The object dilated by the margin (a disc of ``margin_mm``) must lie on free cells, and dilated
+    by the wall margin (``wall_margin_mm``, no less) inside the array, so every placed cell keeps
+    more than the margin from other objects and more than the wall margin from the walls. With a
     gripper, its clearance band (``GripperSpec``: the region the fingers sweep while opening,
     rotated with the object), dilated by the same margin, must not cover occupied cells. The band
     *may overhang the tray walls*: the fingers hold the object near its top, far above the 15 mm
@@ -100,6 +101,7 @@ class KernelPart(IntFlag):
     UNION = 2  # body | gripper band dilated by the margin: on free cells (may overhang walls)
     RING = 4  # contact ring just outside the margin (most-contact scoring)
     HAND = 8  # the palm dilated by its own margin: not on ``high`` cells (may overhang walls)
+    WALL = 16  # object dilated by the wall margin: inside the tray
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -118,8 +120,10 @@ class FootprintKernels:
     flags: np.ndarray
     object0: np.ndarray  # uint8 (side, side), 255 = object, unrotated
     band0: np.ndarray  # uint8 (side, side), 255 = gripper band, unrotated (zeros without one)
-    body_box: np.ndarray  # (rotations, 4): row_min, row_max, col_min, col_max relative to radius
-    overhang_px: tuple[int, int]  # how far (rows, cols) band or ring reach beyond the body's box
+    # (rotations, 4): row_min, row_max, col_min, col_max relative to radius, of the WALL part
+    # (the box that must lie inside the tray)
+    body_box: np.ndarray
+    overhang_px: tuple[int, int]  # how far (rows, cols) band or ring reach beyond that box
     size_mm: tuple[float, float]  # the object mask's bounding box (width, height)
 
     def planes(self, part: KernelPart, ids: Sequence[int] | slice = slice(None)) -> np.ndarray:
@@ -403,7 +407,11 @@ def build_kernels(
     if palm:
         palm_xy = _palm_corners_px((gx, gy), grasp_axis_rad, gripper, config.mm_per_px)
         points = np.vstack([points, palm_xy])
-    radius = math.ceil(np.hypot(points[:, 0] - ox, points[:, 1] - oy).max()) + reach + 2
+    radius = (
+        math.ceil(np.hypot(points[:, 0] - ox, points[:, 1] - oy).max())
+        + max(reach, config.wall_margin_px)
+        + 2
+    )
     side = 2 * radius + 1
     reference = (radius + gx - ox, radius + gy - oy)
 
@@ -426,6 +434,7 @@ def build_kernels(
         (union0, KernelPart.UNION),
         (ring0, KernelPart.RING),
         (_dilate(palm0, config.palm_margin_px), KernelPart.HAND),
+        (_dilate(obj0, config.wall_margin_px), KernelPart.WALL),
     )
     exact = np.bitwise_or.reduce([plane * np.uint8(part) for plane, part in parts])
     square = np.ones((3, 3), np.uint8)
@@ -440,7 +449,7 @@ def build_kernels(
     for i, yaw in enumerate(yaws):
         quarter = abs(math.remainder(float(yaw), math.pi / 2)) < 1e-9
         _rotate(exact if quarter else grown, centre, float(yaw), cv2.INTER_NEAREST, out=flags[i])
-    body_box = _boxes(flags, KernelPart.BODY) - radius
+    body_box = _boxes(flags, KernelPart.WALL) - radius
     reach_box = _boxes(flags, KernelPart.UNION | KernelPart.RING | KernelPart.HAND) - radius
     return FootprintKernels(
         yaws_rad=yaws,
@@ -463,7 +472,7 @@ def _overhang_px(body_box: np.ndarray, reach_box: np.ndarray) -> tuple[int, int]
     """How far (rows, cols) ``reach_box`` sticks out of ``body_box`` at most, over rotations."""
     rows = np.maximum(body_box[:, 0] - reach_box[:, 0], reach_box[:, 1] - body_box[:, 1])
     cols = np.maximum(body_box[:, 2] - reach_box[:, 2], reach_box[:, 3] - body_box[:, 3])
-    return int(rows.max()), int(cols.max())
+    return max(0, int(rows.max())), max(0, int(cols.max()))  # (less: the wall margin's box)
 
 
 def _boxes(flags: np.ndarray, parts: int) -> np.ndarray:
@@ -994,6 +1003,7 @@ def infeasible_placement(
     sym = "" if kernels.symmetry is Symmetry.NONE else f" ({kernels.symmetry.value} symmetric)"
     rotations = (
         f"any of {n} rotation{'s' if n > 1 else ''}{sym} with {config.margin_mm:g} mm margin"
+        f" ({config.wall_margin_mm:g} mm to the walls)"
     )
     what = "object {:.0f}x{:.0f} mm".format(*kernels.size_mm)
     box = kernels.body_box

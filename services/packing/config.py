@@ -91,6 +91,10 @@ class PackingConfig:
     mm_per_px: float = 1.0
     rotation_step_deg: float = 5.0
     margin_mm: float = 5.0
+    # The object's margin to the tray's walls (at least ``margin_mm``): an edge let down on the
+    # 15 mm rim tips a tall object over, and the placement errors seen on the tray (4-10 mm;
+    # the tray's corners, the grasp, a 2 deg tilt in the fingers) close a 5 mm gap.
+    wall_margin_mm: float = 12.0
     # The palm's margin to taller objects: it is big and rigid, and both its own placement's
     # error and the neighbour's (each a few mm) close the gap.
     palm_margin_mm: float = 15.0
@@ -121,6 +125,10 @@ class PackingConfig:
             )
         if not (0 <= self.margin_mm <= 100):
             raise ValueError(f"margin_mm must be in [0, 100], got {self.margin_mm}")
+        if not (self.margin_mm <= self.wall_margin_mm <= 100):
+            raise ValueError(
+                f"wall_margin_mm must be in [margin_mm, 100], got {self.wall_margin_mm}"
+            )
         if not (0 <= self.palm_margin_mm <= 100):
             raise ValueError(f"palm_margin_mm must be in [0, 100], got {self.palm_margin_mm}")
         if not (0 <= self.width_weight <= 10):
@@ -151,6 +159,10 @@ class PackingConfig:
     @property
     def margin_px(self) -> int:
         return math.ceil(self.margin_mm / self.mm_per_px - 1e-9)
+
+    @property
+    def wall_margin_px(self) -> int:
+        return math.ceil(self.wall_margin_mm / self.mm_per_px - 1e-9)
 
     @property
     def palm_margin_px(self) -> int:

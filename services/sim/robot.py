@@ -4,7 +4,9 @@ Fetch's URDF (as shipped by mani-skill) carries planar base joints ``root_x_axis
 ``root_y_axis_joint`` and ``root_z_rotation_joint``; the base is moved by driving them, so the
 whole robot is one articulation with a fixed root. The gripper's finger joints are widened at
 load time from 0.05 m to ``opening_m / 2`` each, so that the tidy-up paper's coffee can (Ø102 mm,
-the HSR opens ~135 mm) can be held; this is the only change to the upstream model.
+the HSR opens ~135 mm) can be held. Two more changes stand for the real robot's mechanics: the
+continuous roll joints load as unwrapped revolutes (``load_fetch``), and the two finger joints
+are coupled as the Fetch's one-motor linkage couples them (``FINGER_COUPLING``).
 """
 
 from __future__ import annotations
@@ -69,6 +71,13 @@ DRIVES = {
     "head": (1e3, 1e2, 100.0),
     "finger": (1e4, 3e2, 200.0),
 }
+# The Fetch's two fingers are driven by one motor through a linkage, so they move together
+# and centre what they close on. Two independently driven finger joints that both press at
+# their force limit leave a held object free to slide along the closing axis (1 cm while
+# carrying, measured; it then lands off the plan, on the tray's rim). A spring and damper on
+# the fingers' asymmetry (joint forces, N/m and N s/m; stable at 500 Hz for the 80 g fingers)
+# couples them as the linkage does.
+FINGER_COUPLING = (5e3, 12.0)
 
 
 def fetch_urdf_path() -> str:
@@ -189,7 +198,8 @@ class Robot:
         )
 
     def update(self, now_s: float, dt_s: float) -> None:
-        """Advance trajectories and base motion; set drive targets and gravity compensation."""
+        """Advance trajectories and base motion; set drive targets, gravity compensation and
+        the finger coupling."""
         for traj in self.trajectories:
             self.targets[traj.indices] = traj.at(now_s)
         running = []
@@ -203,9 +213,14 @@ class Robot:
             self._step_base(dt_s)
         for joint, target in zip(self.articulation.get_active_joints(), self.targets, strict=True):
             joint.set_drive_target(float(target))
-        self.articulation.set_qf(
-            self.articulation.compute_passive_force(gravity=True, coriolis_and_centrifugal=True)
-        )
+        qf = self.articulation.compute_passive_force(gravity=True, coriolis_and_centrifugal=True)
+        right, left = (self.index(n) for n in FINGER_JOINTS)
+        q, v = self.qpos(), self.qvel()
+        stiffness, damping = FINGER_COUPLING
+        f = stiffness * (q[right] - q[left]) + damping * (v[right] - v[left])
+        qf[right] -= f
+        qf[left] += f
+        self.articulation.set_qf(qf)
 
     def _step_base(self, dt_s: float) -> None:
         bm = self.base_motion

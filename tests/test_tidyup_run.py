@@ -7,6 +7,7 @@ host's ground-truth queryable.
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from services.arm.service import ArmService
@@ -133,8 +134,14 @@ def test_no_feasible_placement_leaves_the_object_and_the_run_goes_on(tmp_path) -
         assert len(outcomes) == 2 and len(asked) == 2, reasons  # both tried: the run went on
         for o in outcomes:
             assert not o.placed and "no feasible placement: the tray is full" in o.skipped_reason
-        scores = score(stack.truth(), stack.catalog, load_trays())
-        assert not any(s.on_tray for s in scores.values()), (scores, stack.truth())
+        truth = stack.truth()
+        scores = score(truth, stack.catalog, load_trays())
+        assert not any(s.on_tray for s in scores.values()), (scores, truth)
+        # Each set aside on a spot of its own, standing on the storage table (the second one
+        # set down on the first knocked it over, once onto the tray).
+        (a, b) = (np.array(o.position_m) for o in truth.objects)
+        assert np.linalg.norm(a[:2] - b[:2]) > 0.1 and abs(a[2] - b[2]) < 0.2, truth
+        assert all(np.asarray(o.rotation)[2, 2] > 0.95 for o in truth.objects), truth
     finally:
         packing.stop()
         stack.close()

@@ -57,9 +57,12 @@ from services.tidyup.placement_check import PlacementOffset, placement_offset
 from services.tidyup.site import SiteMap
 
 CARRY_OFFSET_M = (0.3, 0.45)  # hand position in the base frame while carrying (fwd, left)
-# Where a turned object is stood on the storage table, from the storage pose (fwd, +-left):
-# beside the tray, whose outer half-width is ~0.2 m on a 0.8 m table.
-SET_DOWN_OFFSET_M = (0.68, 0.3)
+# Where an object is stood on the storage table (turned, or set aside), from the storage pose
+# (fwd, +-left): beside the tray, whose outer half-width is ~0.2 m on a 0.8 m table. The first
+# spot no object was left on, at least SPOT_CLEARANCE_M away, is used (a second object set
+# down on the first knocked it over, and the look after the turn saw the wrong one).
+SET_DOWN_SPOTS_M = ((0.68, 0.3), (0.52, 0.3))
+SPOT_CLEARANCE_M = 0.15
 SET_DOWN_TORSO_M = 0.15
 
 
@@ -186,6 +189,7 @@ class TidyupRun:
         self._held_grasp: TopGrasp | None = None  # the grasp of the object being placed
         self._planned_footprint: np.ndarray | None = None  # tray mask cells of the last plan
         self._held_tcp_height: float | None = None
+        self._left_at: list[np.ndarray] = []  # table spots where an object was left standing
         m = robot.model
         self._arm_chain = Chain.from_urdf(
             m.urdf_path(), m.root_link, m.tcp_link, list(m.arm_joints)
@@ -273,6 +277,8 @@ class TidyupRun:
                 obj, support = self._timed(outcome, Step.ADJUST, self.adjust, outcome, obj, support)
                 outcome.adjusted = True
         grasp = self._timed(outcome, Step.GRASP, self.grasp, outcome, obj, support)
+        if outcome.adjusted:
+            self._left_at.pop()  # picked up from the spot it was turned on
         self._held_grasp = grasp
         self._timed(outcome, Step.TRANSPORT, self.transport, grasp)
         tray = self._timed(outcome, Step.TRAY, self.tray_state, outcome)
@@ -452,7 +458,7 @@ class TidyupRun:
         # from a spot on the right to it swept the object picked there through the robot
         # (trials where it was chosen by the tray's tall objects ended with objects thrown).
         for side in (1.0, -1.0):
-            spot = self._beside_base(SET_DOWN_OFFSET_M[0], side * SET_DOWN_OFFSET_M[1])
+            spot = self._table_spot(side)
             table = self.site.tray_top_z_m
             # 2. Over the spot with the object's base as high above the table as when carried
             # over the tray (a lower sweep there knocked a tall object off it), else 8 cm.
@@ -492,6 +498,7 @@ class TidyupRun:
             back = down[:3, 3] - 0.15 * down[:3, 0]
             self._translate(down, [back[0], back[1], max(up, top + 0.12)], 1.5, torso)
             self._point_down(torso)
+            self._left_at.append(spot)
             self._event(outcome.index, Step.ADJUST, "info", f"set down turned, side {side:+.0f}")
             return spot, side
         raise StepFailed(f"setting the turned object down: {last}")
@@ -702,6 +709,18 @@ class TidyupRun:
         c, s = math.cos(yaw), math.sin(yaw)
         return np.array([x + forward_m * c - left_m * s, y + forward_m * s + left_m * c])
 
+    def _table_spot(self, side: float) -> np.ndarray:
+        """Where to stand an object on the storage table, on the left (``side`` +1) or right
+        (-1) of the base: the first of ``SET_DOWN_SPOTS_M`` no object was left near, else the
+        one farthest from them."""
+        spots = [self._beside_base(fwd, side * left) for fwd, left in SET_DOWN_SPOTS_M]
+
+        def room(spot: np.ndarray) -> float:
+            return min((float(np.linalg.norm(spot - p)) for p in self._left_at), default=math.inf)
+
+        free = [s for s in spots if room(s) >= SPOT_CLEARANCE_M]
+        return free[0] if free else max(spots, key=room)
+
     def _at_storage(self) -> bool:
         x, y, _ = self.robot.base_pose()
         sx, sy, _ = self.site.storage_pose
@@ -714,7 +733,7 @@ class TidyupRun:
             if not held.holding or not self._at_storage():
                 return
             tcp, hand_yaw = self._hand()
-            spot = self._beside_base(*SET_DOWN_OFFSET_M)
+            spot = self._table_spot(1.0)
             # The TCP sits as far above the object's bottom as when it was picked up.
             drop = self._held_tcp_height or 0.05
             z = self.site.tray_top_z_m + drop + 0.01
@@ -731,6 +750,7 @@ class TidyupRun:
                     from_free_space=True,
                     fallback_moves=1,
                 )
+            self._left_at.append(spot)
         except StepFailed:
             pass
 

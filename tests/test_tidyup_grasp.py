@@ -89,6 +89,26 @@ def test_adjustment_grasps_the_far_end_and_turns_the_base_face_down() -> None:
     assert turned[2, 3] == pytest.approx(plan.drop_m + plan.set_down_clearance_m, abs=1e-9)
 
 
+def test_the_turned_object_is_looked_for_where_its_points_went_not_at_the_tcp() -> None:
+    """A chips can lying along x, base face at +x, turned and stood at (2, 0): its points
+    moved with the hand stand on the support, 25 cm tall and 7.5 cm across, and their centre
+    lies off the TCP's point along the approach (the grasp was at the top of the lying can,
+    not its axis)."""
+    radius, length = 0.0375, 0.25
+    pts = cylinder_cloud(radius, length, [1, 0, 0], [1.0, 0.0, radius])
+    plan = plan_adjustment(pts, FLOOR, np.array([1.0, 0.0, 0.0]))
+    pose = plan.turned_pose(heading_rad=0.0, at_xy=np.array([2.0, 0.0]), support_z_m=0.0)
+    stood = plan.turned_points(pts, pose)
+    clearance = plan.set_down_clearance_m
+    assert stood[:, 2].min() == pytest.approx(clearance, abs=0.006)
+    assert stood[:, 2].max() == pytest.approx(length + clearance, abs=0.008)
+    centre = 0.5 * (stood[:, :2].min(axis=0) + stood[:, :2].max(axis=0))
+    assert np.ptp(stood[:, 0]) == pytest.approx(2 * radius, abs=0.004)
+    offset = centre - [2.0, 0.0]
+    assert offset[0] == pytest.approx(plan.grasp.tcp_height_m - radius, abs=0.004)
+    assert abs(offset[1]) < 0.004 and abs(offset[0]) > 0.01
+
+
 @pytest.mark.parametrize("normal_deg", [-160, -110, -20, 20, 70, 125, 160])
 def test_adjustment_turn_leaves_the_gripper_z_axis_down_whichever_way_the_base_faces(
     normal_deg,

@@ -424,13 +424,23 @@ class TidyupRun:
         self.transport(plan.grasp)
         spot, side = self._set_down_turned(outcome, plan)
         self._hand_aside(-side)
-        self.robot.look_at([spot[0], spot[1], self.site.tray_top_z_m])
-        reply = self.robot.objects(cfg.mm_per_px, roi=(float(spot[0]), float(spot[1]), 0.13))
+        # Look where the object should stand: its points seen lying, moved as the hand moved
+        # them, around their centre and as far out as they reach (plus 5 cm).
+        stood = plan.turned_points(
+            points, plan.turned_pose(self.robot.base_pose()[2], at_xy=spot, support_z_m=0.0)
+        )[:, :2]
+        centre = 0.5 * (stood.min(axis=0) + stood.max(axis=0))
+        reach = float(np.linalg.norm(stood - centre, axis=1).max()) + 0.05
+        self.robot.look_at([centre[0], centre[1], self.site.tray_top_z_m])
+        reply = self.robot.objects(cfg.mm_per_px, roi=(float(centre[0]), float(centre[1]), reach))
         support = Plane(normal=np.array(reply.support_normal), offset_m=reply.support_offset_m)
-        table_h = float(support.height_m(np.array([spot[0], spot[1], 0.0])))
+        table_h = float(support.height_m(np.array([centre[0], centre[1], 0.0])))
         if abs(table_h + self.site.tray_top_z_m) > 0.03:  # the plane passes ~table_z above 0
             raise StepFailed(f"the table was not found as the support (plane {table_h:.2f} m)")
-        if not reply.objects or distance_xy(again := nearest(reply.objects, spot), spot) >= 0.12:
+        if (
+            not reply.objects
+            or distance_xy(again := nearest(reply.objects, centre), centre) >= 0.08
+        ):
             raise StepFailed("the object is not where it was set down")
         self.images(f"obj{outcome.index}_mask_adjusted", again.top_mask.numpy())
         self._view(f"obj{outcome.index}_view_adjusted")
@@ -829,6 +839,15 @@ class TidyupRun:
         r = self._straight(
             top, hand_yaw, duration_s=2.5, torso_m=cfg.carry_torso_m, fallback_moves=2
         )
+        if not r.ok and r.reason.startswith("no IK"):
+            # Out of reach that high (a tall object picked far ahead, on the storage table):
+            # as high as the arm reaches there, the carry pose is nearer.
+            for z in np.arange(top[2] - 0.02, tcp[2, 3] + 0.1, -0.02):
+                r = self._straight(
+                    [*top[:2], z], hand_yaw, duration_s=2.5, torso_m=cfg.carry_torso_m
+                )
+                if r.ok or r.reason.startswith("stopped"):  # (else no motion was made)
+                    break
         if not r.ok:
             raise StepFailed(f"lifting: {r.reason}")
         if self._at_storage():  # picked from the storage table (after adjusting)

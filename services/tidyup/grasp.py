@@ -158,6 +158,16 @@ class Adjustment:
     def support_z_m(self) -> float:
         return float(self.grasp.position_m[2] - self.grasp.tcp_height_m)
 
+    def turned_points(self, points_world: np.ndarray, turned_pose: np.ndarray) -> np.ndarray:
+        """Where the points of the object seen lying go when the hand holding it by
+        ``grasp`` is at ``turned_pose``: where to look for it after the set-down. Its centre
+        there is not the TCP's point: the grasp is at one end, and the lying object's height
+        turns into a horizontal offset (62 mm for a stood-up cracker box, whose far end a look
+        13 cm around the TCP's point cut off, so its mask came out 148 mm long, not 160)."""
+        motion = turned_pose @ np.linalg.inv(self.grasp.tcp_to_world())
+        pts = np.asarray(points_world, float)
+        return pts @ motion[:3, :3].T + motion[:3, 3]
+
 
 def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
     k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])

@@ -13,11 +13,16 @@ Zenoh's callback threads):
 - ``arm/stop``: Ack -> ArmReply (hold where the joints are now)
 
 A move takes the duration asked for, or longer where a joint would exceed its URDF speed
-limit (a branch change at the start of a path can swing the wrist several radians).
+limit (a branch change at the start of a path can swing the wrist several radians). The way
+from the arm's configuration to a move's first pose keeps the hand pointing as it turns
+toward the goal (``kinematics.reconfiguration``) rather than blending the joints plainly,
+which swung a held object up to 65 deg off vertical; where joint limits leave no such way,
+the plain blend is made and logged.
 """
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 
@@ -31,6 +36,8 @@ from services.bus.codec import NDArray
 from services.bus.messages import Ack, JointState, JointTargets, next_command_id
 from services.bus.rpc import QueuedServer, RpcError
 from services.bus.service import Service
+
+log = logging.getLogger(__name__)
 
 
 def min_duration_s(points: np.ndarray, velocity_limits: np.ndarray) -> float:
@@ -253,6 +260,12 @@ class ArmService(Service):
         now = self.joints()
         if max(abs(solutions[0][n] - now[n]) for n in solutions[0]) > self.reconfigure_above_rad:
             lead = reconfiguration(self.chain, now, {**now, **solutions[0]})
+            if lead is None:
+                log.info(
+                    "no pointing-keeping way to the path's first pose (joint limits in the way):"
+                    " a plain joint-space move of up to %.2f rad",
+                    max(abs(solutions[0][n] - now[n]) for n in solutions[0]),
+                )
             solutions = (lead or solutions[:1]) + solutions[1:]
         q = self._move_joints(solutions[-1], goal.duration_s, via=solutions[:-1])
         tip, _ = self.chain.fk(q)

@@ -776,9 +776,19 @@ class TidyupRun:
     def _stow_for_driving(self) -> None:
         """The empty hand up and beside the base (out of the head camera's view) before the
         base drives; the stowed arm stays as it is."""
-        if self.robot.model.is_tucked(self.robot.joints()):
+        if self.robot.model.is_tucked(self.robot.joints()) or self._hand_is_aside():
             return
         self._hand_aside()
+
+    def _hand_is_aside(self) -> bool:
+        """The hand high beside the base where ``_hand_aside`` and the carry pose put it."""
+        tcp, _ = self._hand()
+        forward, left = CARRY_OFFSET_M
+        near = min(
+            float(np.linalg.norm(tcp[:2, 3] - self._beside_base(forward, side * left)))
+            for side in (1.0, -1.0)
+        )
+        return near < 0.05 and tcp[2, 3] >= self._above_tray_z() - 0.02
 
     def _carry_pose(self, g: TopGrasp) -> None:
         """Hand high and to the left of the base, where the head camera's view of the tray
@@ -810,7 +820,11 @@ class TidyupRun:
         (``side`` +1) or right (-1) of the base."""
         tcp, hand_yaw = self._hand()
         forward, left = CARRY_OFFSET_M
-        z = max(tcp[2, 3] + 0.1, self._above_tray_z())
+        # Up off whatever the hand is near, to above everything on the tray; no higher when it
+        # is there already (each call took it 10 cm higher, the arm into the camera's view).
+        z = max(tcp[2, 3], self._above_tray_z())
+        if tcp[2, 3] < self._above_tray_z():
+            z = max(tcp[2, 3] + 0.1, z)
         # Up, then over in a straight line, above everything on the tray.
         for target in ([tcp[0, 3], tcp[1, 3], z], [*self._beside_base(forward, side * left), z]):
             self._straight(

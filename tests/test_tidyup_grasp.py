@@ -74,13 +74,19 @@ def test_too_wide_an_object_is_refused_with_the_reason() -> None:
         plan_top_grasp(pts, FLOOR, GraspConfig(max_opening_m=0.14))
 
 
-def test_adjustment_grasps_the_far_end_and_turns_the_base_face_down() -> None:
+def test_adjustment_grasps_the_middle_and_turns_the_base_face_down() -> None:
+    """A lying chips can is held across its middle (a grip at its end let it pivot 15 deg in
+    the fingers during the turn); a short can keeps the TCP 6 cm above its base face."""
     length = 0.25
     pts = cylinder_cloud(0.0375, length, [1, 0, 0], [1.0, 0.0, 0.0375])
     base_normal = np.array([1.0, 0.0, 0.0])  # the base face looks along +x
     plan = plan_adjustment(pts, FLOOR, base_normal)
-    assert plan.grasp.position_m[0] == pytest.approx(1.0 - length / 2 + 0.025, abs=0.006)
-    assert plan.drop_m == pytest.approx(length - 0.025, abs=0.008)
+    assert plan.grasp.position_m[0] == pytest.approx(1.0, abs=0.006)
+    assert plan.drop_m == pytest.approx(length / 2, abs=0.008)
+    short = plan_adjustment(
+        cylinder_cloud(0.033, 0.101, [1, 0, 0], [1.0, 0.0, 0.033]), FLOOR, base_normal
+    )
+    assert short.drop_m == pytest.approx(0.06, abs=0.004)
     turned = plan.turned_pose(heading_rad=0.0)
     # The object turns with the hand: the base face's normal goes to -z.
     rot = turned[:3, :3] @ plan.grasp.tcp_to_world()[:3, :3].T

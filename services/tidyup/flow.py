@@ -389,8 +389,9 @@ class TidyupRun:
     def adjust(
         self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane
     ) -> tuple[PerceivedObject, Plane]:
-        """The paper's Fig. 6: base-face estimation, a grasp at the end away from the base face,
-        a turn of the wrist that points the base face down, set down, look again, verify.
+        """The paper's Fig. 6: base-face estimation, a grasp across the object (its middle:
+        :func:`plan_adjustment`), a turn of the wrist that points the base face down, set
+        down, look again, verify.
 
         The Fetch cannot hold its gripper level near the floor (no collision-free IK for a
         horizontal TCP below about 0.23 m: the forearm meets the base), so the turned object
@@ -413,8 +414,8 @@ class TidyupRun:
             plan = plan_adjustment(points, support, n, cfg.grasp)
         except GraspError as exc:
             raise StepFailed(f"cannot adjust: {exc}") from None
-        # The grasp is at one end of the lying object, up to half its length from where the
-        # approach put it: the base drives so the grasp point is reach_m ahead, as for a pick.
+        # The grasp may lie off the lying object's centre (a bottle's cap is skipped): the base
+        # drives so the grasp point is reach_m ahead, as for a pick.
         gx, gy = plan.grasp.position_m[:2]
         self.robot.drive(gx - cfg.reach_m, gy, 0.0)
         ok, why = self._pick(plan.grasp)
@@ -484,7 +485,7 @@ class TidyupRun:
             # 3. Straight down as one motion (the torso lowers first) until the object stands
             # on the table: the last pose is a few mm below contact, so the arm stops there
             # (let go from the clearance above, a chips can landed on its rim and rocked over).
-            below = -(plan.set_down_clearance_m + 0.004)
+            below = -(plan.set_down_clearance_m + 0.012)
             down = plan.turned_pose(yaw, at_xy=spot, support_z_m=table + below)
             heights = np.linspace(lift, below, max(2, math.ceil(lift / 0.03)) + 1)[1:]
             self._path(
@@ -496,17 +497,14 @@ class TidyupRun:
             )
             down[:3, 3] = self._hand()[0][:3, 3]  # where it stopped
             self.robot.gripper(cfg.grasp.max_opening_m, duration_s=0.6)
-            # The palm off the object first (it ends up touching it: the object shifts in
-            # the fingers when it turns), the open fingers straight up off its top end (they
-            # dragged a chips can over when backing out past it), then back out along the
-            # approach axis and up well above it before the hand points down again.
+            # The open fingers straddle the object's middle: back out along the approach axis,
+            # level, until they are clear of it (going up past its upper half first, they
+            # rocked a stood-up chips can off the table), then up well above it before the
+            # hand points down again.
             top = table + plan.grasp.length_m
-            up = max(down[2, 3], top) + 0.06
-            out = down[:3, 3] - 0.03 * down[:3, 0]
-            self._translate(down, out, 1.0, torso)
-            self._translate(down, [out[0], out[1], up], 1.5, torso)
             back = down[:3, 3] - 0.15 * down[:3, 0]
-            self._translate(down, [back[0], back[1], max(up, top + 0.12)], 1.5, torso)
+            self._translate(down, back, 1.5, torso)
+            self._translate(down, [back[0], back[1], max(down[2, 3], top) + 0.12], 1.5, torso)
             self._point_down(torso)
             self._left_at.append(spot)
             self._event(outcome.index, Step.ADJUST, "info", f"set down turned, side {side:+.0f}")

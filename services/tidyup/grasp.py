@@ -119,8 +119,9 @@ def plan_top_grasp(
 @dataclass(kw_only=True, frozen=True)
 class Adjustment:
     """A posture adjustment (the tidy-up paper's Fig. 6) for an object whose base face points
-    sideways: a top grasp at the end away from the base face, a quarter turn about the
-    fingers' closing axis that points the base face down, and a set-down where it lay."""
+    sideways: a top grasp across the object (at the middle of its full-width part; the paper
+    grasps the end away from the base face), a quarter turn about the fingers' closing axis
+    that points the base face down, and a set-down where it lay."""
 
     grasp: TopGrasp
     base_normal_xy: np.ndarray  # horizontal unit vector of the base face's outward normal
@@ -180,6 +181,7 @@ def plan_adjustment(
     base_normal: np.ndarray,
     config: GraspConfig | None = None,
     end_margin_m: float = 0.025,
+    min_drop_m: float = 0.06,
 ) -> Adjustment:
     cfg = config or GraspConfig()
     pts = np.asarray(points_world, float)
@@ -203,7 +205,13 @@ def plan_adjustment(
         if sel.sum() >= 5 and np.ptp(across[sel]) >= 0.8 * width:
             start = float(b)
             break
-    grip_along = min(start + end_margin_m, lo + length / 2)
+    # At the middle of that full-width part, not at its end as in the paper's Fig. 6: two
+    # finger pads hold little torque about the closing axis, and a grip at the end of a
+    # chips can let it pivot 15 deg in the fingers during the quarter turn (it fell when let
+    # go). The TCP stays at least ``min_drop_m`` above the base face, so the palm, level with
+    # the TCP after the turn, clears the support.
+    grip_along = max(start + end_margin_m, 0.5 * (start + hi))
+    grip_along = min(grip_along, max(hi - min_drop_m, start + end_margin_m))
     xy = grip_along * n_xy + 0.5 * (a_lo + a_hi) * perp
     heights = support.height_m(pts)
     top = float(np.percentile(heights, 98))

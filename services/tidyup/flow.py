@@ -483,8 +483,10 @@ class TidyupRun:
                 last = r.reason
                 continue
             # 3. Straight down as one motion (the torso lowers first) until the object stands
-            # on the table: the last pose is a few mm below contact, so the arm stops there
-            # (let go from the clearance above, a chips can landed on its rim and rocked over).
+            # on the table: the last pose is 12 mm below contact, so the arm stops against it
+            # and presses its base flat before the fingers open (let go from the clearance
+            # above, a chips can landed on its rim and rocked over; pressed 4 mm, one tilted
+            # 7 deg in the fingers rocked over).
             below = -(plan.set_down_clearance_m + 0.012)
             down = plan.turned_pose(yaw, at_xy=spot, support_z_m=table + below)
             heights = np.linspace(lift, below, max(2, math.ceil(lift / 0.03)) + 1)[1:]

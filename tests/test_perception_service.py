@@ -67,3 +67,18 @@ def test_unknown_tray_size_is_a_typed_error(running) -> None:
     with pytest.raises(RpcError) as info:
         call(session, keys.perception("tray"), TrayRequest(tray="nope"), TrayReply, timeout_s=30)
     assert info.value.code == "bad_request" and "tray_37x29" in info.value.message
+
+
+def test_a_region_out_of_view_is_a_typed_error(running) -> None:
+    """A look for objects around a point the camera does not see says so (it was an
+    internal error: a plane fit to no points)."""
+    _, _, session = running
+    with pytest.raises(RpcError) as info:
+        call(
+            session,
+            keys.perception("objects"),
+            ObjectsRequest(roi=(40.0, 40.0, 0.1)),
+            ObjectsReply,
+            timeout_s=60,
+        )
+    assert info.value.code == "not_found" and "out of the camera's view" in info.value.message

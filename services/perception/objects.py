@@ -106,6 +106,10 @@ def _box(mask: np.ndarray) -> tuple[int, int, int, int]:
     return int(cols.min()), int(rows.min()), int(cols.max()), int(rows.max())
 
 
+class NothingInView(RuntimeError):
+    """The region of interest holds no depth point of the frame (it is out of view)."""
+
+
 def detect_objects(
     frame: RGBDLike,
     *,
@@ -123,6 +127,11 @@ def detect_objects(
     if roi is not None:
         x, y, r = roi
         valid = valid & (np.hypot(points[..., 0] - x, points[..., 1] - y) <= r)
+        if valid.sum() < 3:
+            raise NothingInView(
+                f"no depth point within {r * 100:.0f} cm of ({x:.2f}, {y:.2f}): "
+                "that region is out of the camera's view"
+            )
     plane = support_plane(points, valid, config)
     if segmenter is None:
         instance_masks = cluster_masks(points, valid, plane, config)

@@ -28,7 +28,7 @@ from services.perception.messages import (
     TrayReply,
     TrayRequest,
 )
-from services.perception.objects import detect_objects
+from services.perception.objects import NothingInView, detect_objects
 from services.perception.tray import TrayNotFound, perceive_tray
 
 
@@ -70,7 +70,10 @@ class PerceptionService(Service):
     def objects(self, req: ObjectsRequest) -> ObjectsReply:
         frame = self._frame(req.camera)
         t0 = time.perf_counter()
-        det = detect_objects(frame, roi=req.roi)
+        try:
+            det = detect_objects(frame, roi=req.roi)
+        except NothingInView as exc:
+            raise RpcError("not_found", str(exc)) from None
         cfg = MaskConfig(mm_per_px=req.mm_per_px)
         objects = []
         for o in det.objects:

@@ -569,7 +569,9 @@ class TidyupRun:
         last = ""
         for attempt in range(cfg.grasp_attempts):
             if attempt:  # look again: the object may have moved under the failed grasp
-                cx, cy = obj.centroid_m[:2]
+                cx, cy, cz = obj.centroid_m
+                self._stow_for_driving()  # the lifted hand hung between the camera and it
+                self.robot.look_at([cx, cy, cz])
                 reply = self.robot.objects(cfg.mm_per_px, roi=(cx, cy, 0.15))
                 if not reply.objects:
                     raise StepFailed(f"object lost after a failed grasp ({last})")

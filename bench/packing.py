@@ -445,9 +445,15 @@ def footprint_polygon_mm(mask: np.ndarray, mm_per_px: float) -> list[tuple[float
 
 
 def spyrrow_fits(
-    names: Sequence[str], margin_mm: float, evaluations: int, seed: int, mm_per_px: float = 1.0
+    names: Sequence[str],
+    margin_mm: float,
+    wall_margin_mm: float,
+    evaluations: int,
+    seed: int,
+    mm_per_px: float = 1.0,
 ) -> tuple[bool, float]:
-    """Whether spyrrow fits ``names`` in the tray (strip height = depth; width checked)."""
+    """Whether spyrrow fits ``names`` in the tray (strip height = depth; width checked), the
+    items ``margin_mm`` apart and ``wall_margin_mm`` from the walls, as ours keeps them."""
     import spyrrow
 
     masks = footprint_masks(mm_per_px)
@@ -455,7 +461,7 @@ def spyrrow_fits(
         spyrrow.Item(name, footprint_polygon_mm(masks[name], mm_per_px), n, None, rotation_step=5.0)
         for name, n in sorted(Counter(names).items())
     ]
-    instance = spyrrow.StripPackingInstance("tray", TRAY_DEPTH_MM - 2 * margin_mm, items)
+    instance = spyrrow.StripPackingInstance("tray", TRAY_DEPTH_MM - 2 * wall_margin_mm, items)
     cfg = spyrrow.StripPackingConfig(
         total_computation_time=120,
         max_evaluations=evaluations,
@@ -464,13 +470,14 @@ def spyrrow_fits(
         min_items_separation=margin_mm if margin_mm > 0 else None,
     )
     width = instance.solve(cfg).width
-    return width <= TRAY_WIDTH_MM - 2 * margin_mm, width
+    return width <= TRAY_WIDTH_MM - 2 * wall_margin_mm, width
 
 
 def pack_spyrrow(
     sequence: Sequence[str],
     start: int,
     margin_mm: float,
+    wall_margin_mm: float,
     evaluations: int,
     seed: int,
     step: Step = _nothing,
@@ -478,13 +485,13 @@ def pack_spyrrow(
     """The longest prefix spyrrow fits in the tray, searched up or down from ``start`` items."""
     masks = footprint_masks()
     k = max(1, min(start, len(sequence)))
-    fits, width = spyrrow_fits(sequence[:k], margin_mm, evaluations, seed)
+    fits, width = spyrrow_fits(sequence[:k], margin_mm, wall_margin_mm, evaluations, seed)
     step()
     direction = 1 if fits else -1
     best, best_width = (k, width) if fits else (0, math.nan)
     while 1 <= k + direction <= len(sequence):
         k += direction
-        fits, width = spyrrow_fits(sequence[:k], margin_mm, evaluations, seed)
+        fits, width = spyrrow_fits(sequence[:k], margin_mm, wall_margin_mm, evaluations, seed)
         step()
         if fits:
             best, best_width = k, width
@@ -543,6 +550,14 @@ def run_efficiency(
             step()
         if spyrrow_evaluations is not None:
             start = results[OURS][-1].placed
-            spy = pack_spyrrow(sequence, start, config.margin_mm, spyrrow_evaluations, seed, step)
+            spy = pack_spyrrow(
+                sequence,
+                start,
+                config.margin_mm,
+                config.wall_margin_mm,
+                spyrrow_evaluations,
+                seed,
+                step,
+            )
             results.setdefault(spy.method, []).append(spy)
     return EfficiencyReport(seed=seed, sequences=sequences, results=results, plans=plans)

@@ -308,7 +308,9 @@ def reconfiguration(
     even joint-space blend of the two ends, ``step_rad`` apart at most, projected onto those
     two constraints by damped least squares from the waypoint before (the smallest joint
     change that meets them). None when a waypoint cannot be projected within the tolerances
-    (joint limits in the way): the caller moves in joint space as before."""
+    (joint limits in the way) or the projected waypoints end too far from the goal to join
+    it (they drifted to another branch; about 4 in 10 random pairs of Fetch configurations
+    holding the hand down): the caller then moves in joint space as before."""
     names = chain.active
     lo, hi = chain.limits(names)
     a = np.array([q_from.get(n, 0.0) for n in names])

@@ -262,7 +262,7 @@ class ArmService(Service):
             lead = reconfiguration(self.chain, now, {**now, **solutions[0]})
             if lead is None:
                 log.info(
-                    "no pointing-keeping way to the path's first pose (joint limits in the way):"
+                    "no pointing-keeping way to the path's first pose was found:"
                     " a plain joint-space move of up to %.2f rad",
                     max(abs(solutions[0][n] - now[n]) for n in solutions[0]),
                 )

@@ -11,6 +11,7 @@ are coupled as the Fetch's one-motor linkage couples them (``FINGER_COUPLING``).
 
 from __future__ import annotations
 
+import functools
 import importlib.resources
 from collections import deque
 from dataclasses import dataclass, field
@@ -138,6 +139,12 @@ class Robot:
     base_motion: BaseMotion | None = None
     done_ids: deque[int] = field(default_factory=lambda: deque(maxlen=64))
 
+    @functools.cached_property
+    def _finger_indices(self) -> tuple[int, int]:
+        """(right, left) finger joint indices: looked up once, used every physics step."""
+        right, left = (self.index(n) for n in FINGER_JOINTS)
+        return right, left
+
     def _done(self, command_id: int) -> None:
         if command_id:
             self.done_ids.append(command_id)
@@ -214,7 +221,7 @@ class Robot:
         for joint, target in zip(self.articulation.get_active_joints(), self.targets, strict=True):
             joint.set_drive_target(float(target))
         qf = self.articulation.compute_passive_force(gravity=True, coriolis_and_centrifugal=True)
-        right, left = (self.index(n) for n in FINGER_JOINTS)
+        right, left = self._finger_indices
         q, v = self.qpos(), self.qvel()
         stiffness, damping = FINGER_COUPLING
         f = stiffness * (q[right] - q[left]) + damping * (v[right] - v[left])

@@ -824,9 +824,8 @@ class TidyupRun:
         forward, left = CARRY_OFFSET_M
         # Up off whatever the hand is near, to above everything on the tray; no higher when it
         # is there already (each call took it 10 cm higher, the arm into the camera's view).
-        z = max(tcp[2, 3], self._above_tray_z())
-        if tcp[2, 3] < self._above_tray_z():
-            z = max(tcp[2, 3] + 0.1, z)
+        above = self._above_tray_z()
+        z = tcp[2, 3] if tcp[2, 3] >= above else max(tcp[2, 3] + 0.1, above)
         # Up, then over in a straight line, above everything on the tray.
         for target in ([tcp[0, 3], tcp[1, 3], z], [*self._beside_base(forward, side * left), z]):
             self._straight(

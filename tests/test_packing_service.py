@@ -58,6 +58,29 @@ def test_full_tray_answers_no_feasible_placement(packing) -> None:
     assert not reply.feasible and "no feasible placement" in reply.reason
 
 
+def test_a_request_can_ask_for_a_wider_margin(packing) -> None:
+    """A 40 x 40 mm box beside a taken half of the tray: 5 mm from it with the packer's own
+    margin, 20 mm with the margin asked for (the plan after a blocked placement)."""
+    free = np.ones((100, 200), bool)
+    free[:, :100] = False  # the left half taken
+
+    def gap(**kw) -> float:
+        reply = call(
+            packing,
+            keys.packing_plan(),
+            _request(free, np.ones((40, 40), bool), **kw),
+            PackReply,
+            timeout_s=10,
+        )
+        assert reply.feasible, reply
+        return reply.x_mm - 20 - 100  # the box's left edge to the taken half
+
+    assert gap() == pytest.approx(5, abs=1.0)
+    assert gap(margin_mm=20.0) == pytest.approx(20, abs=1.0)
+    with pytest.raises(ValueError, match="margin_mm"):
+        _request(free, np.ones((4, 4), bool), margin_mm=-1.0)
+
+
 def test_wrong_message_is_a_typed_error(packing) -> None:
     with pytest.raises(RpcError) as info:
         call(

@@ -31,13 +31,18 @@ from services.tidyup.site import site_map
 pytestmark = pytest.mark.render
 
 
-def _scene(tmp_path, objects: list[str]):
+def _scene(tmp_path, objects: list[str], extra: str = ""):
+    """The default scene at a small resolution with ``objects`` upright in the search area
+    (and ``extra`` object lines in the scene's YAML)."""
     text = (SCENES_DIR / "home_tidyup.yaml").read_text()
     text = text.replace("width: 640", "width: 320").replace("height: 480", "height: 240")
     text = text.replace("rate_hz: 2", "rate_hz: 0").replace("non_default_count: 2", "")
     head, _ = text.split("objects:\n")
     text = (
-        head + "non_default_count: 0\nobjects:\n" + "".join(f"  - {{type: {t}}}\n" for t in objects)
+        head
+        + "non_default_count: 0\nobjects:\n"
+        + "".join(f"  - {{type: {t}}}\n" for t in objects)
+        + extra
     )
     path = tmp_path / "tidy.yaml"
     path.write_text(text)
@@ -228,6 +233,63 @@ def test_an_object_off_its_plan_is_picked_up_and_put_back(tmp_path) -> None:
         assert len(seen) == 2 and seen[0] > tolerance and seen[1] < 15, seen
         (can,) = score(stack.truth(), stack.catalog, load_trays()).values()
         assert can.success, can
+    finally:
+        packing.stop()
+        stack.close()
+
+
+def test_a_placement_blocked_on_the_way_down_is_planned_again_with_a_wider_margin(
+    tmp_path,
+) -> None:
+    """A coffee can stands on the tray; the first plan puts the held soup can on top of it
+    (as a placement error of both would, a few mm at a time): the hand is stopped above the
+    plan, does not let go, and the flow looks at the tray again and plans with the wider
+    margin; the can ends on the tray beside the coffee can, which still stands."""
+    from services.packing.algorithm import fit_tray_transform, tray_to_world
+    from services.packing.config import PackingConfig
+    from services.packing.service import plan
+
+    on_tray = (
+        "  - {type: coffee_can, name: tray_can, support: tray, posture: default,"
+        " pose: {x_m: 0.0, y_m: 0.0, yaw_deg: 0}}\n"
+    )
+    stack = Stack(_scene(tmp_path, ["tomato_soup_can"], extra=on_tray), packing=False)
+    margins = []
+
+    class OntoTheCan(Service):
+        """Plans as the packer does, but its first world pose is the centre of what the tray
+        mask shows taken (the coffee can)."""
+
+        def on_start(self) -> None:
+            self.serve(keys.packing_plan(), PackRequest, self.plan)
+
+        def plan(self, req: PackRequest) -> PackReply:
+            margins.append(req.margin_mm)
+            reply = plan(req, PackingConfig())
+            if len(margins) == 1 and reply.feasible:
+                free = req.free_mask.numpy()
+                rows, cols = np.nonzero(~free[5:-5, 5:-5])  # not the rim
+                h, w = free.shape
+                t = fit_tray_transform(
+                    req.tray_corners_world_m.numpy(),
+                    width_mm=w * req.mm_per_px,
+                    depth_mm=h * req.mm_per_px,
+                )
+                x, y = (cols.mean() + 5.5) * req.mm_per_px, (rows.mean() + 5.5) * req.mm_per_px
+                on = tray_to_world(t, x, y, 0.0)
+                reply.world_x_m, reply.world_y_m = on.x_m, on.y_m
+            return reply
+
+    packing = OntoTheCan("packing", session=stack.session).start()
+    try:
+        (outcome,) = stack.run()
+        infos = [e.detail for e in stack.events if e.step is Step.PLACE and e.phase == "info"]
+        assert outcome.placed, (outcome, infos)
+        assert margins == [None, TidyupConfig().blocked_margin_mm], margins
+        assert len(infos) == 1 and infos[0].startswith("blocked"), infos
+        assert "planning with 20 mm" in infos[0], infos
+        scores = score(stack.truth(), stack.catalog, load_trays())
+        assert all(s.success for s in scores.values()), scores  # both on the tray, upright
     finally:
         packing.stop()
         stack.close()

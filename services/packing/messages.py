@@ -20,6 +20,9 @@ class PackRequest(Message):
     palm_floor_height_mm: float | None = None
     height_mm: NDArray | None = None  # float32 [H, W]: how high what is on each cell reaches
     tray_corners_world_m: NDArray | None = None  # float64 [4, 3] TL, TR, BL, BR (for a world pose)
+    # The object's margin to other objects and walls for this plan (None: the service's). A
+    # placement blocked on the way down is planned again with a wider one.
+    margin_mm: float | None = None
 
     def __post_init__(self) -> None:
         for name, m in (("free_mask", self.free_mask), ("object_mask", self.object_mask)):
@@ -31,6 +34,8 @@ class PackRequest(Message):
             self.free_mask.shape
         ):
             raise ValueError("height_mm must have the free mask's shape")
+        if self.margin_mm is not None and not (0 <= self.margin_mm <= 100):
+            raise ValueError(f"margin_mm must be in [0, 100], got {self.margin_mm}")
         c = self.tray_corners_world_m
         if c is not None and (c.shape != (4, 3) or c.dtype != "float64"):
             raise ValueError("tray_corners_world_m must be float64 [4, 3] (TL, TR, BL, BR)")

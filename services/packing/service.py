@@ -27,7 +27,11 @@ from services.packing.messages import PackReply, PackRequest
 
 def plan(request: PackRequest, config: PackingConfig) -> PackReply:
     free = request.free_mask.numpy()
-    cfg = PackingConfig(**{**config.__dict__, "mm_per_px": request.mm_per_px})
+    overrides: dict[str, float] = {"mm_per_px": request.mm_per_px}
+    if request.margin_mm is not None:
+        overrides["margin_mm"] = request.margin_mm
+        overrides["wall_margin_mm"] = max(config.wall_margin_mm, request.margin_mm)
+    cfg = PackingConfig(**{**config.__dict__, **overrides})
     gripper = None
     if request.gripper_opening_mm is not None:
         palm = request.palm_mm or (None, None)

@@ -91,6 +91,10 @@ class Step(enum.StrEnum):
     REPLACE = "replace"
 
 
+class Blocked(StepFailed):
+    """The way down to a placement was blocked above it; the object is still in the hand."""
+
+
 @dataclass(kw_only=True)
 class TidyupConfig:
     system: System = System.PROPOSED
@@ -108,6 +112,9 @@ class TidyupConfig:
     place_drop_m: float = 0.006  # release this far above the planned contact
     place_speed_m_s: float = 0.12  # mean speed of the hand on the way down to the tray
     touch_down_tolerance_m: float = 0.02  # blocked lower than this above the plan: let go
+    # Blocked higher: the hand met a neighbour (its placement error and this one's close the
+    # packer's 5 mm gap): the tray is looked at again and the plan made with this margin, once.
+    blocked_margin_mm: float = 20.0
     # Spots more than far_spot_m beyond the tray's centre: the base drives that much closer to
     # the table (the Fetch's front is then 2 cm from the table's edge at most).
     far_spot_m: float = 0.03
@@ -283,7 +290,19 @@ class TidyupRun:
         self._timed(outcome, Step.TRANSPORT, self.transport, grasp)
         tray = self._timed(outcome, Step.TRAY, self.tray_state, outcome)
         pose = self._timed(outcome, Step.PACK, self.pack, outcome, obj, grasp, tray)
-        self._timed(outcome, Step.PLACE, self.place, grasp, pose, tray)
+        try:
+            self._timed(outcome, Step.PLACE, self.place, grasp, pose, tray)
+        except Blocked as exc:
+            margin = self.config.blocked_margin_mm
+            self._event(
+                outcome.index, Step.PLACE, "info", f"{exc.reason}: planning with {margin:g} mm"
+            )
+            self._carry_pose(grasp)
+            tray = self._timed(outcome, Step.TRAY, self.tray_state, outcome, tag="again")
+            pose = self._timed(
+                outcome, Step.PACK, self.pack, outcome, obj, grasp, tray, margin_mm=margin
+            )
+            self._timed(outcome, Step.PLACE, self.place, grasp, pose, tray)
         outcome.placed = True
         if self.config.system is System.PROPOSED:
             self._close_the_loop(outcome, grasp)
@@ -886,16 +905,22 @@ class TidyupRun:
         self.robot.look_at([tx, ty, self.site.tray_top_z_m])
         reply = self.robot.tray(self.site.tray, self.config.mm_per_px)
         self._last_tray = reply
-        if tag == "before":
+        if tag != "after":  # the last look before a placement
             self._before_free = reply.free_mask.numpy()
         self.images(f"obj{outcome.index}_tray_mask_{tag}", reply.free_mask.numpy())
         self._view(f"obj{outcome.index}_tray_view_{tag}")
         return reply
 
     def pack(
-        self, outcome: ObjectOutcome, obj: PerceivedObject, g: TopGrasp, tray: TrayReply
+        self,
+        outcome: ObjectOutcome,
+        obj: PerceivedObject,
+        g: TopGrasp,
+        tray: TrayReply,
+        margin_mm: float | None = None,
     ) -> tuple[float, float, float, float]:
-        """World (x, y, z_floor, tcp_yaw) for the TCP at placement."""
+        """World (x, y, z_floor, tcp_yaw) for the TCP at placement; ``margin_mm`` to other
+        objects and walls instead of the packer's own."""
         self._planned_footprint = None
         mm = self.config.mm_per_px
         corners = tray.corners_world_m.numpy()
@@ -929,6 +954,7 @@ class TidyupRun:
                 palm_floor_height_mm=palm_floor_mm,
                 height_mm=heights,
                 tray_corners_world_m=tray.corners_world_m,
+                margin_mm=margin_mm,
             )
         )
         if not reply.feasible:
@@ -971,7 +997,7 @@ class TidyupRun:
         way over (a joint-space move would tilt it and what it holds). When the way down is
         blocked higher than ``touch_down_tolerance_m`` above the plan (the hand met
         something), the object is not let go in the air: the hand goes back up and the step
-        fails with the height."""
+        fails with the height (:class:`Blocked`: the flow plans once more with a wider margin)."""
         x, y, _, _ = pose
         self._base_forward(self._closer_for(np.array([x, y])))
         try:
@@ -1018,7 +1044,7 @@ class TidyupRun:
             left = self._hand()[0][2, 3] - z
             if left > cfg.touch_down_tolerance_m:
                 self._straight([x, y, high], tcp_yaw, duration_s=down, torso_m=torso)
-                raise StepFailed(
+                raise Blocked(
                     f"blocked {left * 100:.0f} cm above the placement (the hand met "
                     f"something: {r.reason}); not let go"
                 )

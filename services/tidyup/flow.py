@@ -31,7 +31,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from services.arm.kinematics import Chain, IKConfig, solve_ik
 from services.arm.messages import ArmReply
@@ -443,7 +442,6 @@ class TidyupRun:
             raise StepFailed(f"adjustment grasp: {why}")
         self.transport(plan.grasp)
         spot, side = self._set_down_turned(outcome, plan)
-        self._hand_aside(-side)
         # Look where the object should stand: its points seen lying, moved as the hand moved
         # them, around their centre and as far out as they reach (plus 5 cm).
         stood = plan.turned_points(
@@ -470,7 +468,8 @@ class TidyupRun:
 
     def _set_down_turned(self, outcome: ObjectOutcome, plan) -> tuple[np.ndarray, float]:
         """Turn the held object base-face-down where the hand is (beside the base, clear of
-        the table), carry it over a spot on the table beside the tray, lower it, let go."""
+        the table), carry it over a spot on the table beside the tray, lower it, let go; the
+        hand ends high on the other side of the base, out of the head camera's view of it."""
         cfg = self.config
         torso = SET_DOWN_TORSO_M
         _, _, yaw = self.robot.base_pose()
@@ -520,13 +519,21 @@ class TidyupRun:
             self.robot.gripper(cfg.grasp.max_opening_m, duration_s=0.6)
             # The open fingers straddle the object's middle: back out along the approach axis,
             # level, until they are clear of it (going up past its upper half first, they
-            # rocked a stood-up chips can off the table), then up well above it before the
-            # hand points down again.
+            # rocked a stood-up chips can off the table), then up well above it; from there
+            # one move to the other side of the base, the hand pointing down on arrival (the
+            # arm service turns it evenly, the TCP height changing evenly: it stays high; a
+            # turn to pointing down over the object, then two moves aside, took 11 s and
+            # half the time fell back to joint-space swings 12 cm above the object).
             top = table + plan.grasp.length_m
             back = down[:3, 3] - 0.15 * down[:3, 0]
             self._translate(down, back, 1.5, torso)
-            self._translate(down, [back[0], back[1], max(down[2, 3], top) + 0.12], 1.5, torso)
-            self._point_down(torso)
+            high = max(down[2, 3], top) + 0.12
+            self._translate(down, [back[0], back[1], high], 1.5, torso)
+            forward, left = CARRY_OFFSET_M
+            aside = [*self._beside_base(forward, -side * left), max(high, self._above_tray_z())]
+            self.robot.move_tcp(
+                top_down_pose(aside, _yaw(down)), duration_s=3.0, torso_m=self.config.carry_torso_m
+            )
             self._left_at.append(spot)
             self._event(outcome.index, Step.ADJUST, "info", f"set down turned, side {side:+.0f}")
             return spot, side
@@ -543,19 +550,6 @@ class TidyupRun:
             p[:3, 3] = start + f * (goal - start)
             poses.append(p)
         return self._path(poses, duration_s=duration_s, torso_m=torso_m)
-
-    def _point_down(self, torso_m: float, steps: int = 8) -> ArmReply:
-        """Turn the hand about the TCP until it points down, closing axis kept horizontal
-        (a joint-space move there swung the fingers through a chips can beside them)."""
-        tcp, yaw = self._hand()
-        goal = top_down_pose(tcp[:3, 3], yaw)
-        turn = Slerp([0.0, 1.0], Rotation.from_matrix([tcp[:3, :3], goal[:3, :3]]))
-        poses = []
-        for f in np.linspace(0.0, 1.0, steps + 1)[1:]:
-            p = goal.copy()
-            p[:3, :3] = turn([f]).as_matrix()[0]
-            poses.append(p)
-        return self._path(poses, duration_s=2.0, torso_m=torso_m)
 
     def _path(
         self,
@@ -821,9 +815,16 @@ class TidyupRun:
         above = tcp[:3, 3] + [0, 0, max(0.0, carry_z - tcp[2, 3])]
 
         def reached(target) -> tuple[bool, ArmReply]:
-            r = self.robot.move_tcp(
-                top_down_pose(target, hand_yaw), duration_s=2.5, torso_m=cfg.carry_torso_m
+            # A straight line, the hand pointing down (a joint-space move from a pick on the
+            # storage table swung the hand 70 cm round behind the base and threw the mustard
+            # bottle it held); a joint-space move where the line has no path.
+            r = self._straight(
+                target, hand_yaw, duration_s=2.5, torso_m=cfg.carry_torso_m, from_free_space=True
             )
+            if not r.ok and not r.reason.startswith("stopped"):
+                r = self.robot.move_tcp(
+                    top_down_pose(target, hand_yaw), duration_s=2.5, torso_m=cfg.carry_torso_m
+                )
             return r.ok or 0 < r.position_error_m < 0.03, r  # (a sag near full reach is fine)
 
         ok, r = reached(above)

@@ -81,6 +81,28 @@ def test_a_request_can_ask_for_a_wider_margin(packing) -> None:
         _request(free, np.ones((4, 4), bool), margin_mm=-1.0)
 
 
+def test_a_tall_neighbour_is_kept_the_tall_margin_from(packing) -> None:
+    """The same box beside the same taken half: 5 mm from it when what stands there is 10 cm
+    tall, 12 mm (``tall_margin_mm``) when it is 20 cm tall (a chips can tips when touched)."""
+    free = np.ones((100, 200), bool)
+    free[:, :100] = False
+
+    def gap(height_mm: float) -> float:
+        heights = np.where(free, 0.0, height_mm).astype(np.float32)
+        reply = call(
+            packing,
+            keys.packing_plan(),
+            _request(free, np.ones((40, 40), bool), height_mm=NDArray.of(heights)),
+            PackReply,
+            timeout_s=10,
+        )
+        assert reply.feasible, reply
+        return reply.x_mm - 20 - 100
+
+    assert gap(100.0) == pytest.approx(5, abs=1.0)
+    assert gap(200.0) == pytest.approx(12, abs=1.0)
+
+
 def test_wrong_message_is_a_typed_error(packing) -> None:
     with pytest.raises(RpcError) as info:
         call(

@@ -229,7 +229,8 @@ def _disc(radius_px: int) -> np.ndarray:
     return ((r[:, None] ** 2 + r[None, :] ** 2) <= radius_px**2).astype(np.uint8)
 
 
-def _dilate(mask: np.ndarray, radius_px: int) -> np.ndarray:
+def dilate_disc(mask: np.ndarray, radius_px: int) -> np.ndarray:
+    """``mask`` grown by a disc of ``radius_px`` (all cells within it, centre to centre)."""
     if radius_px <= 0:
         return mask.copy()
     return cv2.dilate(mask, _disc(radius_px))
@@ -426,15 +427,15 @@ def build_kernels(
         palm0 = _fill_polygon(
             (side, side), _palm_corners_px(reference, grasp_axis_rad, gripper, config.mm_per_px)
         )
-    body0 = _dilate(obj0, margin)
-    union0 = body0 | _dilate(band0, margin)
-    ring0 = _dilate(obj0, reach) & (1 - union0)
+    body0 = dilate_disc(obj0, margin)
+    union0 = body0 | dilate_disc(band0, margin)
+    ring0 = dilate_disc(obj0, reach) & (1 - union0)
     parts = (
         (body0, KernelPart.BODY),
         (union0, KernelPart.UNION),
         (ring0, KernelPart.RING),
-        (_dilate(palm0, config.palm_margin_px), KernelPart.HAND),
-        (_dilate(obj0, config.wall_margin_px), KernelPart.WALL),
+        (dilate_disc(palm0, config.palm_margin_px), KernelPart.HAND),
+        (dilate_disc(obj0, config.wall_margin_px), KernelPart.WALL),
     )
     exact = np.bitwise_or.reduce([plane * np.uint8(part) for plane, part in parts])
     square = np.ones((3, 3), np.uint8)

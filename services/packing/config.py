@@ -98,6 +98,12 @@ class PackingConfig:
     # The palm's margin to taller objects: it is big and rigid, and both its own placement's
     # error and the neighbour's (each a few mm) close the gap.
     palm_margin_mm: float = 15.0
+    # The object's margin to tall objects (reaching ``tall_object_mm`` above the tray floor or
+    # more), at least ``margin_mm``: a chips can or a bottle tips over when the object let down
+    # beside it touches it, and the placement errors the check sees (median 4-11 mm per object
+    # type) close a 5 mm gap.
+    tall_margin_mm: float = 12.0
+    tall_object_mm: float = 150.0
     scoring: ScoringRule = ScoringRule.BOTTOM_LEFT
     anchor: Corner = Corner.TOP_LEFT
     # Bottom-left cost = depth extent + width_weight * width extent (both from the anchor corner).
@@ -129,6 +135,10 @@ class PackingConfig:
             raise ValueError(
                 f"wall_margin_mm must be in [margin_mm, 100], got {self.wall_margin_mm}"
             )
+        if not (0 <= self.tall_margin_mm <= 100):
+            raise ValueError(f"tall_margin_mm must be in [0, 100], got {self.tall_margin_mm}")
+        if not (self.tall_object_mm > 0):
+            raise ValueError(f"tall_object_mm must be > 0, got {self.tall_object_mm}")
         if not (0 <= self.palm_margin_mm <= 100):
             raise ValueError(f"palm_margin_mm must be in [0, 100], got {self.palm_margin_mm}")
         if not (0 <= self.width_weight <= 10):

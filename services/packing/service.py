@@ -16,6 +16,7 @@ import numpy as np
 from services.bus import keys
 from services.bus.service import Service
 from services.packing.algorithm import (
+    dilate_disc,
     fit_tray_transform,
     half_turn_symmetric,
     plan_placement,
@@ -26,12 +27,14 @@ from services.packing.messages import PackReply, PackRequest
 
 
 def plan(request: PackRequest, config: PackingConfig) -> PackReply:
-    free = request.free_mask.numpy()
     overrides: dict[str, float] = {"mm_per_px": request.mm_per_px}
     if request.margin_mm is not None:
         overrides["margin_mm"] = request.margin_mm
         overrides["wall_margin_mm"] = max(config.wall_margin_mm, request.margin_mm)
     cfg = PackingConfig(**{**config.__dict__, **overrides})
+    free = request.free_mask.numpy()
+    if request.height_mm is not None:
+        free = free & ~near_tall_cells(request.height_mm.numpy(), cfg)
     gripper = None
     if request.gripper_opening_mm is not None:
         palm = request.palm_mm or (None, None)
@@ -77,6 +80,14 @@ def plan(request: PackRequest, config: PackingConfig) -> PackReply:
         ):
             reply.world_yaw_rad = math.remainder(pose.yaw_rad, math.pi)  # the smaller turn
     return reply
+
+
+def near_tall_cells(height_mm: np.ndarray, config: PackingConfig) -> np.ndarray:
+    """Cells within ``tall_margin_mm - margin_mm`` of a tall object's: taken as well, so the
+    object (kept ``margin_mm`` from taken cells) keeps the tall margin from it."""
+    tall = (height_mm >= config.tall_object_mm).astype(np.uint8)
+    extra = math.ceil((config.tall_margin_mm - config.margin_mm) / config.mm_per_px - 1e-9)
+    return dilate_disc(tall, extra).astype(bool)
 
 
 def high_cells(request: PackRequest, config: PackingConfig) -> np.ndarray | None:

@@ -459,6 +459,7 @@ class TidyupRun:
             not reply.objects
             or distance_xy(again := nearest(reply.objects, centre), centre) >= 0.08
         ):
+            self._view(f"obj{outcome.index}_view_adjusted")  # (what it saw, for the record)
             raise StepFailed("the object is not where it was set down")
         self.images(f"obj{outcome.index}_mask_adjusted", again.top_mask.numpy())
         self._view(f"obj{outcome.index}_view_adjusted")
@@ -471,7 +472,6 @@ class TidyupRun:
         the table), carry it over a spot on the table beside the tray, lower it, let go; the
         hand ends high on the other side of the base, out of the head camera's view of it."""
         cfg = self.config
-        torso = SET_DOWN_TORSO_M
         _, _, yaw = self.robot.base_pose()
         tcp, _ = self._hand()
         here = tcp[:3, 3]
@@ -481,7 +481,11 @@ class TidyupRun:
         )
         r = self.robot.move_tcp(turned, duration_s=3.0, torso_m=cfg.carry_torso_m)
         if not r.ok and not (0 < r.position_error_m < 0.03):
-            raise StepFailed(f"turning the object: {r.reason}")
+            # Stopped short in free space (35 mm, touching nothing: seen once) with the object
+            # still held: the next move starts from where the hand is.
+            held = r.reason.startswith("stopped") and self.robot.gripper(0.0, 0.3).holding
+            if not held:
+                raise StepFailed(f"turning the object: {r.reason}")
         last = ""
         # The left of the tray first: the carry pose is on the left, and a joint-space move
         # from a spot on the right to it swept the object picked there through the robot
@@ -489,6 +493,14 @@ class TidyupRun:
         for side in (1.0, -1.0):
             spot = self._table_spot(side)
             table = self.site.tray_top_z_m
+            below = -(plan.set_down_clearance_m + 0.012)
+            down = plan.turned_pose(yaw, at_xy=spot, support_z_m=table + below)
+            # The carry torso where the arm reaches the table with it (no torso move there and
+            # back: 4.5 s), else the lower one (a short object held level at the table).
+            torso = next(
+                (t for t in (cfg.carry_torso_m, SET_DOWN_TORSO_M) if self._reachable(down, t)),
+                SET_DOWN_TORSO_M,
+            )
             # 2. Over the spot with the object's base as high above the table as when carried
             # over the tray (a lower sweep there knocked a tall object off it), else 8 cm.
             for lift in (cfg.carry_clearance_m, 0.08):
@@ -505,8 +517,6 @@ class TidyupRun:
             # and presses its base flat before the fingers open (let go from the clearance
             # above, a chips can landed on its rim and rocked over; pressed 4 mm, one tilted
             # 7 deg in the fingers rocked over).
-            below = -(plan.set_down_clearance_m + 0.012)
-            down = plan.turned_pose(yaw, at_xy=spot, support_z_m=table + below)
             heights = np.linspace(lift, below, max(2, math.ceil(lift / 0.03)) + 1)[1:]
             self._path(
                 [plan.turned_pose(yaw, at_xy=spot, support_z_m=table + h) for h in heights],
@@ -516,6 +526,12 @@ class TidyupRun:
                 branch_from_end=True,
             )
             down[:3, 3] = self._hand()[0][:3, 3]  # where it stopped
+            contact_z = plan.turned_pose(yaw, at_xy=spot, support_z_m=table)[2, 3]
+            if down[2, 3] - contact_z > cfg.touch_down_tolerance_m:  # (no IK lower, say)
+                raise StepFailed(
+                    "setting the turned object down: the hand stopped "
+                    f"{(down[2, 3] - contact_z) * 1000:.0f} mm above the table; not let go"
+                )
             self.robot.gripper(cfg.grasp.max_opening_m, duration_s=0.6)
             # The open fingers straddle the object's middle: back out along the approach axis,
             # level, until they are clear of it (going up past its upper half first, they
@@ -633,6 +649,11 @@ class TidyupRun:
             # Beside the tray (after an adjustment): up and over in straight lines, above
             # everything on the tray (a joint-space move knocked a standing chips can off it).
             hover[2] = max(hover[2], self._above_tray_z())
+            # No higher than the arm reaches over the spot (the far one is out of reach that
+            # high: the straight line failed there, and the joint-space move made instead
+            # swept the fingers through the tray and threw a cracker box off it).
+            while hover[2] > above[2] and not self._reachable(g.tcp_to_world(hover), torso):
+                hover[2] -= 0.02
             tcp, hand_yaw = self._hand()
             r = self._straight(
                 [tcp[0, 3], tcp[1, 3], hover[2]],

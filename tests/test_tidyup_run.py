@@ -108,6 +108,28 @@ def test_an_upright_can_goes_onto_the_tray(tmp_path) -> None:
         stack.close()
 
 
+def test_a_lying_can_is_stood_up_then_placed(tmp_path) -> None:
+    """The paper's Fig. 6 in the physics scene: a coffee can lying on the floor is called
+    non-default, grasped across, turned base face down, stood on the storage table, seen
+    again and verified default, then grasped from above and placed on the tray."""
+    lying = "  - {type: coffee_can, posture: lying}\n"
+    stack = Stack(_scene(tmp_path, [], extra=lying))
+    try:
+        (outcome,) = stack.run()
+        infos = [e.detail for e in stack.events if e.phase == "info"]
+        assert outcome.adjusted and outcome.placed, (outcome, infos)
+        verdicts = [e.detail.split(":")[0] for e in stack.events if e.step is Step.VERIFY]
+        assert [v for v in verdicts if v in ("default", "non_default")] == [
+            "non_default",
+            "default",
+        ], verdicts
+        assert any(d.startswith("set down turned") for d in infos), infos
+        (can,) = score(stack.truth(), stack.catalog, load_trays()).values()
+        assert can.success, can  # on the tray, upright (or upside down: a can), alone
+    finally:
+        stack.close()
+
+
 def test_an_object_too_wide_to_grasp_is_skipped_with_the_reason(tmp_path) -> None:
     stack = Stack(_scene(tmp_path, ["bowl"]))
     try:

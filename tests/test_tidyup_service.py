@@ -39,3 +39,39 @@ def test_a_killed_service_is_noticed_within_two_seconds() -> None:
         child.wait()
         svc.stop()
         router.close()
+
+
+def test_the_clock_after_a_sim_reset_is_the_new_one(bus_session) -> None:
+    """The client's last joint state still carries the clock from before a reset; a fresh
+    state is the next one published (the first object after a reset was timed at -341 s)."""
+    import threading
+
+    from services.bus import keys
+    from services.bus.codec import encode
+    from services.bus.messages import Header, JointState
+    from services.tidyup.client import RobotClient
+
+    pub = bus_session.declare_publisher(keys.joint_state())
+    client = RobotClient(bus_session)
+
+    def publish(stamp_s: float) -> None:
+        pub.put(
+            encode(
+                JointState(header=Header(stamp_s=stamp_s), names=[], positions=[], velocities=[])
+            )
+        )
+
+    try:
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            publish(341.0)
+            if client._state is not None:
+                break
+            time.sleep(0.05)
+        assert client.sim_time_s() == 341.0
+        threading.Timer(0.3, publish, args=(0.02,)).start()  # the reset sim's first state
+        assert client.fresh_state().header.stamp_s == 0.02
+        assert client.sim_time_s() == 0.02
+    finally:
+        client.close()
+        pub.undeclare()

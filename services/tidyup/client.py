@@ -91,6 +91,13 @@ class RobotClient:
             assert self._state is not None
             return self._state
 
+    def fresh_state(self, timeout_s: float = 10.0) -> JointState:
+        """The next joint state published, not the last one seen (after a sim reset that
+        one still carries the old clock: a run's first object was timed at -341 s)."""
+        with self._cv:
+            self._state = None
+        return self.state(timeout_s)
+
     def joints(self) -> dict[str, float]:
         s = self.state()
         return dict(zip(s.names, s.positions, strict=True))

@@ -217,6 +217,7 @@ class TidyupRun:
 
     # --- the run -------------------------------------------------------------------------
     def run(self) -> list[ObjectOutcome]:
+        self.robot.fresh_state()  # (the sim may just have been reset)
         index = 0
         while self.config.max_objects is None or index < self.config.max_objects:
             outcome = ObjectOutcome(index=index)
@@ -836,12 +837,12 @@ class TidyupRun:
         above = tcp[:3, 3] + [0, 0, max(0.0, carry_z - tcp[2, 3])]
 
         def reached(target) -> tuple[bool, ArmReply]:
-            # A straight line, the hand pointing down (a joint-space move from a pick on the
-            # storage table swung the hand 70 cm round behind the base and threw the mustard
-            # bottle it held); a joint-space move where the line has no path.
-            r = self._straight(
-                target, hand_yaw, duration_s=2.5, torso_m=cfg.carry_torso_m, from_free_space=True
-            )
+            # A straight line from the arm's configuration, the hand pointing down (a
+            # joint-space move from a pick on the storage table swung the hand 70 cm round
+            # behind the base and threw the mustard bottle it held); a joint-space move where
+            # the line has no path. (Solved from its end, the line began with a 4 rad
+            # change of configuration, which threw a mustard bottle too.)
+            r = self._straight(target, hand_yaw, duration_s=2.5, torso_m=cfg.carry_torso_m)
             if not r.ok and not r.reason.startswith("stopped"):
                 r = self.robot.move_tcp(
                     top_down_pose(target, hand_yaw), duration_s=2.5, torso_m=cfg.carry_torso_m

@@ -11,9 +11,10 @@ import pytest
 
 from services.common.geometry import rot_x
 from services.common.trays import load_trays
-from services.perception.config import MaskConfig
+from services.perception.config import DetectionConfig, MaskConfig
 from services.perception.masks import TopDownMask, object_mask
-from services.perception.objects import detect_objects
+from services.perception.objects import cluster_masks, detect_objects
+from services.perception.pointcloud import Plane
 from services.perception.tray import TrayNotFound, locate_tray, perceive_tray
 
 WIDTH_PX = 320
@@ -99,6 +100,36 @@ def test_top_down_mask_is_a_view_from_above() -> None:
 def test_mask_config_rejects_bad_resolution() -> None:
     with pytest.raises(ValueError, match="mm_per_px"):
         MaskConfig(mm_per_px=0.0)
+
+
+def _touching_boxes(left_rgb, right_rgb):
+    """Two 120 x 120 mm box tops side by side, 50 mm above the floor, seen as a 30 x 60 pixel
+    grid (4 mm per pixel): one DBSCAN cluster. Lightness varies across each top (shading)."""
+    rows, cols = np.mgrid[0:30, 0:60]
+    points = np.stack([cols * 0.004, rows * 0.004, np.full(rows.shape, 0.05)], -1)
+    rgb = np.where((cols < 30)[..., None], np.array(left_rgb), np.array(right_rgb))
+    shade = 0.6 + 0.4 * rows[..., None] / 29  # top row 60% as bright as the bottom one
+    return points, (rgb * shade).astype(np.uint8)
+
+
+@pytest.mark.parametrize(
+    "right_rgb, parts",
+    [((40, 160, 40), 2), ((200, 40, 40), 1)],
+    ids=["red beside green", "red beside red"],
+)
+def test_touching_objects_split_by_colour(right_rgb, parts) -> None:
+    points, rgb = _touching_boxes((200, 40, 40), right_rgb)
+    valid = np.ones(points.shape[:2], bool)
+    floor = Plane(normal=np.array([0.0, 0.0, 1.0]), offset_m=0.0)
+    config = DetectionConfig()
+    assert len(cluster_masks(points, valid, floor, config)) == 1  # geometry alone: one
+    masks = cluster_masks(points, valid, floor, config, rgb=rgb)
+    assert len(masks) == parts
+    if parts == 2:  # left to right, each the pixels of its own colour
+        assert masks[0][:, :30].all() and not masks[0][:, 30:].any()
+        assert masks[1][:, 30:].all() and not masks[1][:, :30].any()
+    off = DetectionConfig(colour_split_ab=0)
+    assert len(cluster_masks(points, valid, floor, off, rgb=rgb)) == 1
 
 
 # --- rendered frames --------------------------------------------------------------------------

@@ -47,11 +47,23 @@ class DetectionConfig:
     voxel_m: float = 0.005  # DBSCAN runs on occupied voxels of this size (bounded memory)
     # Drop specks: the smallest catalog object (tomato soup can) gives ~150 points at 320x240.
     min_object_points: int = 40
+    # Touching objects make one cluster (closer than ``cluster_eps_m``; a lying bottle rolled
+    # against a box): a cluster whose pixels fall into two colours at least this far apart in
+    # CIELAB chroma (a*, b*; shading changes lightness, much less chroma) is split in two,
+    # each part at least ``colour_split_min_fraction`` of it. 0 turns the split off (do so,
+    # or plug in a learned segmenter, for objects printed in several colours: the catalog's
+    # are one colour each).
+    colour_split_ab: float = 30.0
+    colour_split_min_fraction: float = 0.1
 
     def __post_init__(self) -> None:
         _positive(
             min_height_m=self.min_height_m, cluster_eps_m=self.cluster_eps_m, voxel_m=self.voxel_m
         )
+        if self.colour_split_ab < 0 or not (0 < self.colour_split_min_fraction < 0.5):
+            raise ValueError(
+                "colour_split_ab must be >= 0 and colour_split_min_fraction in (0, 0.5)"
+            )
         if self.cluster_min_samples < 1 or self.min_object_points < 1:
             raise ValueError("cluster_min_samples and min_object_points must be >= 1")
 

@@ -3,7 +3,8 @@
 The frame is back-projected to world points; the support plane (the floor, or a table top —
 whatever plane most pixels see) is fitted by RANSAC; what stands above it is an object.
 Instances come from an :class:`InstanceSegmenter`: the default, :class:`GeometricSegmenter`,
-clusters the points above the plane with scikit-learn's DBSCAN and works offline. A learned
+clusters the points above the plane with scikit-learn's DBSCAN (touching objects of different
+colours split by their pixels' chroma) and works offline. A learned
 segmenter (SAM / NanoSAM, YOLACT) plugs in by returning one image mask per instance; its masks
 are still cut to the pixels above the support plane, so a mask that spills onto the floor
 does not widen the object.
@@ -14,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Protocol
 
+import cv2
 import numpy as np
 from sklearn.cluster import DBSCAN
 
@@ -50,23 +52,69 @@ def support_plane(points: np.ndarray, valid: np.ndarray, config: DetectionConfig
 
 
 def cluster_masks(
-    points: np.ndarray, valid: np.ndarray, plane: Plane, config: DetectionConfig
+    points: np.ndarray,
+    valid: np.ndarray,
+    plane: Plane,
+    config: DetectionConfig,
+    rgb: np.ndarray | None = None,
 ) -> list[np.ndarray]:
-    """Image masks of the DBSCAN clusters of the points above ``plane``, left to right."""
+    """Image masks of the DBSCAN clusters of the points above ``plane``, left to right; with
+    ``rgb``, a cluster of two clearly different colours is split (:func:`colour_split`)."""
     above = valid & (plane.height_m(points) > config.min_height_m)
     rows, cols = np.nonzero(above)
     if len(rows) < config.min_object_points:
         return []
     labels = voxel_dbscan(points[rows, cols], config)
+    chroma = None if rgb is None else _chroma(rgb)[rows, cols]
     masks = []
     for label in np.unique(labels[labels >= 0]):
-        sel = labels == label
-        if sel.sum() < config.min_object_points:
-            continue
-        mask = np.zeros(valid.shape, bool)
-        mask[rows[sel], cols[sel]] = True
-        masks.append((float(cols[sel].mean()), mask))
+        sel = np.flatnonzero(labels == label)
+        parts = [sel] if chroma is None else colour_split(sel, chroma, points[rows, cols], config)
+        for part in parts:
+            if len(part) < config.min_object_points:
+                continue
+            mask = np.zeros(valid.shape, bool)
+            mask[rows[part], cols[part]] = True
+            masks.append((float(cols[part].mean()), mask))
     return [m for _, m in sorted(masks, key=lambda cm: cm[0])]
+
+
+def _chroma(rgb: np.ndarray) -> np.ndarray:
+    """CIELAB (a*, b*) per pixel, float32 [H, W, 2] (OpenCV's 8-bit Lab, offsets removed)."""
+    lab = cv2.cvtColor(np.ascontiguousarray(rgb[..., :3], dtype=np.uint8), cv2.COLOR_RGB2LAB)
+    return lab[..., 1:].astype(np.float32) - 128.0
+
+
+def colour_split(
+    sel: np.ndarray, chroma: np.ndarray, points: np.ndarray, config: DetectionConfig
+) -> list[np.ndarray]:
+    """``sel`` (indices of one cluster's points) as one part, or split in two by colour.
+
+    Two-means on the points' chroma; the split is kept when the two centres lie at least
+    ``colour_split_ab`` apart and each part holds ``colour_split_min_fraction`` of the
+    points; each part is then the largest spatial cluster of its points (a few pixels of the
+    other colour along an edge go nowhere), and is split again the same way."""
+    if config.colour_split_ab <= 0 or len(sel) < 2 * config.min_object_points:
+        return [sel]
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
+    _, assign, centres = cv2.kmeans(
+        np.ascontiguousarray(chroma[sel]), 2, None, criteria, 3, cv2.KMEANS_PP_CENTERS
+    )
+    assign = assign.ravel()
+    smaller = min(int((assign == 0).sum()), int((assign == 1).sum()))
+    if float(np.linalg.norm(centres[0] - centres[1])) < config.colour_split_ab or smaller < max(
+        config.min_object_points, config.colour_split_min_fraction * len(sel)
+    ):
+        return [sel]
+    parts = []
+    for k in (0, 1):
+        part = sel[assign == k]
+        labels = voxel_dbscan(points[part], config)
+        if not (labels >= 0).any():
+            continue
+        largest = np.bincount(labels[labels >= 0]).argmax()
+        parts += colour_split(part[labels == largest], chroma, points, config)
+    return parts
 
 
 def voxel_dbscan(points: np.ndarray, config: DetectionConfig) -> np.ndarray:
@@ -98,7 +146,8 @@ class GeometricSegmenter:
 
     def segment(self, frame: RGBDLike) -> list[np.ndarray]:
         points, valid = world_points(frame)
-        return cluster_masks(points, valid, support_plane(points, valid, self.config), self.config)
+        plane = support_plane(points, valid, self.config)
+        return cluster_masks(points, valid, plane, self.config, rgb=frame.rgb)
 
 
 def _box(mask: np.ndarray) -> tuple[int, int, int, int]:
@@ -134,7 +183,7 @@ def detect_objects(
             )
     plane = support_plane(points, valid, config)
     if segmenter is None:
-        instance_masks = cluster_masks(points, valid, plane, config)
+        instance_masks = cluster_masks(points, valid, plane, config, rgb=frame.rgb)
     else:
         instance_masks = [m & valid for m in segmenter.segment(frame)]
     above = valid & (plane.height_m(points) > config.min_height_m)

@@ -62,7 +62,7 @@ CARRY_OFFSET_M = (0.3, 0.45)  # hand position in the base frame while carrying (
 # down on the first knocked it over, and the look after the turn saw the wrong one).
 SET_DOWN_SPOTS_M = ((0.68, 0.3), (0.52, 0.3))
 SPOT_CLEARANCE_M = 0.15
-SET_DOWN_TORSO_M = 0.15
+SET_DOWN_TORSO_M = 0.15  # where the carry torso does not reach the table with the hand level
 
 
 def _yaw(tcp: np.ndarray) -> float:
@@ -442,7 +442,7 @@ class TidyupRun:
             self.robot.gripper(cfg.grasp.max_opening_m)
             raise StepFailed(f"adjustment grasp: {why}")
         self.transport(plan.grasp)
-        spot, side = self._set_down_turned(outcome, plan)
+        spot = self._set_down_turned(outcome, plan)
         # Look where the object should stand: its points seen lying, moved as the hand moved
         # them, around their centre and as far out as they reach (plus 5 cm).
         stood = plan.turned_points(
@@ -468,7 +468,7 @@ class TidyupRun:
             raise StepFailed("still not in its default posture after the adjustment")
         return again, support
 
-    def _set_down_turned(self, outcome: ObjectOutcome, plan) -> tuple[np.ndarray, float]:
+    def _set_down_turned(self, outcome: ObjectOutcome, plan) -> np.ndarray:
         """Turn the held object base-face-down where the hand is (beside the base, clear of
         the table), carry it over a spot on the table beside the tray, lower it, let go; the
         hand ends high on the other side of the base, out of the head camera's view of it."""
@@ -549,11 +549,11 @@ class TidyupRun:
             forward, left = CARRY_OFFSET_M
             aside = [*self._beside_base(forward, -side * left), max(high, self._above_tray_z())]
             self.robot.move_tcp(
-                top_down_pose(aside, _yaw(down)), duration_s=3.0, torso_m=self.config.carry_torso_m
+                top_down_pose(aside, _yaw(down)), duration_s=3.0, torso_m=cfg.carry_torso_m
             )
             self._left_at.append(spot)
             self._event(outcome.index, Step.ADJUST, "info", f"set down turned, side {side:+.0f}")
-            return spot, side
+            return spot
         raise StepFailed(f"setting the turned object down: {last}")
 
     def _translate(self, pose: np.ndarray, xyz, duration_s: float, torso_m: float) -> ArmReply:

@@ -50,18 +50,17 @@ def _scene(tmp_path, objects: list[str], extra: str = ""):
 
 
 class Stack:
-    def __init__(self, scene_path, *, packing: bool = True, arm: bool = True):
+    def __init__(self, scene_path, *, packing: bool = True, arm=ArmService, posture=PostureService):
+        """``arm`` and ``posture``: the service classes to start (None: none)."""
         self.session = open_session(BusConfig())
         self.host = SimHost(
             SimHostConfig(scene=str(scene_path), realtime_factor=0.0), session=self.session
         ).start()
         self.host.run_in_thread()
-        self.services = [
-            PerceptionService(session=self.session).start(),
-            PostureService(session=self.session).start(),
-        ]
-        if arm:
-            self.services.append(ArmService(session=self.session).start())
+        self.services = [PerceptionService(session=self.session).start()]
+        for cls in (arm, posture):
+            if cls is not None:
+                self.services.append(cls(session=self.session).start())
         if packing:
             self.services.append(PackingService(session=self.session).start())
         self.tidyup = TidyupService(session=self.session).start()
@@ -130,6 +129,48 @@ def test_a_lying_can_is_stood_up_then_placed(tmp_path) -> None:
         stack.close()
 
 
+def test_an_object_knocked_over_by_a_failed_grasp_is_adjusted_then_placed(tmp_path) -> None:
+    """A fresh look after a failed grasp verifies the posture again: out of its default posture
+    the object goes to the adjustment, and what is packed is the mask seen last. The knock is
+    played by a verifier that first calls a lying coffee can default and an arm whose first
+    close of the fingers leaves them open."""
+    import msgspec
+
+    from services.arm.messages import ArmReply
+    from services.posture.messages import Decision
+
+    class FooledOnce(PostureService):
+        calls = 0
+
+        def verify(self, request):
+            reply = super().verify(request)
+            FooledOnce.calls += 1
+            if FooledOnce.calls > 1:
+                return reply
+            return msgspec.structs.replace(reply, decision=Decision.DEFAULT, reason="fooled")
+
+    class MissesOnce(ArmService):
+        missed = False
+
+        def gripper(self, cmd):
+            if cmd.opening_m > 0.0 or MissesOnce.missed:
+                return super().gripper(cmd)
+            MissesOnce.missed = True
+            return ArmReply(ok=True, opening_m=0.14, holding=False)
+
+    lying = "  - {type: coffee_can, posture: lying}\n"
+    stack = Stack(_scene(tmp_path, [], extra=lying), arm=MissesOnce, posture=FooledOnce)
+    try:
+        (outcome,) = stack.run()
+        infos = [(e.step.value, e.detail) for e in stack.events if e.phase == "info"]
+        assert MissesOnce.missed and outcome.adjusted and outcome.placed, (outcome, infos)
+        assert ("grasp", "a failed grasp knocked it out of its default posture") in infos, infos
+        (can,) = score(stack.truth(), stack.catalog, load_trays()).values()
+        assert can.success, can
+    finally:
+        stack.close()
+
+
 def test_an_object_too_wide_to_grasp_is_skipped_with_the_reason(tmp_path) -> None:
     stack = Stack(_scene(tmp_path, ["bowl"]))
     try:
@@ -194,7 +235,7 @@ def test_a_failed_grasp_is_retried_then_the_object_is_skipped(tmp_path) -> None:
                 closes.append(cmd)
             return ArmReply(ok=True, opening_m=cmd.opening_m, holding=False)
 
-    stack = Stack(_scene(tmp_path, ["tomato_soup_can"]), arm=False)
+    stack = Stack(_scene(tmp_path, ["tomato_soup_can"]), arm=None)
     arm = SlipperyArm("arm", session=stack.session).start()
     try:
         (outcome,) = stack.run(grasp_attempts=2)

@@ -94,6 +94,15 @@ class Blocked(StepFailed):
     """The way down to a placement was blocked above it; the object is still in the hand."""
 
 
+class Toppled(StepFailed):
+    """Seen again after a failed grasp, the object is out of its default posture (the hand
+    knocked it over); ``obj`` is what was seen."""
+
+    def __init__(self, obj: PerceivedObject) -> None:
+        super().__init__("a failed grasp knocked it out of its default posture")
+        self.obj = obj
+
+
 @dataclass(kw_only=True)
 class TidyupConfig:
     system: System = System.PROPOSED
@@ -279,11 +288,11 @@ class TidyupRun:
 
     def _handle(self, outcome: ObjectOutcome, target_xy: np.ndarray) -> None:
         obj, support = self._timed(outcome, Step.APPROACH, self.approach, outcome, target_xy)
-        if self.config.system is System.PROPOSED:
-            if not self._timed(outcome, Step.VERIFY, self.verify, outcome, obj, support):
-                obj, support = self._timed(outcome, Step.ADJUST, self.adjust, outcome, obj, support)
-                outcome.adjusted = True
-        grasp = self._timed(outcome, Step.GRASP, self.grasp, outcome, obj, support)
+        try:
+            grasp, obj = self._verify_and_grasp(outcome, obj, support)
+        except Toppled as exc:  # verified again: not in its default posture now
+            self._event(outcome.index, Step.GRASP, "info", exc.reason)
+            grasp, obj = self._verify_and_grasp(outcome, exc.obj, support, checked=True)
         if outcome.adjusted:
             self._left_at.pop()  # picked up from the spot it was turned on
         self._held_grasp = grasp
@@ -594,7 +603,24 @@ class TidyupRun:
             )
         return r
 
-    def grasp(self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane) -> TopGrasp:
+    def _verify_and_grasp(
+        self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane, checked: bool = False
+    ) -> tuple[TopGrasp, PerceivedObject]:
+        """VERIFY (the proposed system; ``checked``: known not default), ADJUST when it is
+        not in its default posture, GRASP: the grasp and the object as last seen."""
+        if self.config.system is System.PROPOSED:
+            if checked or not self._timed(outcome, Step.VERIFY, self.verify, outcome, obj, support):
+                obj, support = self._timed(outcome, Step.ADJUST, self.adjust, outcome, obj, support)
+                outcome.adjusted = True
+        return self._timed(outcome, Step.GRASP, self.grasp, outcome, obj, support)
+
+    def grasp(
+        self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane
+    ) -> tuple[TopGrasp, PerceivedObject]:
+        """Plan a grasp from the object's points, pick, retry from a fresh look; returns the
+        grasp and the object as last seen (its mask is the one to pack). In the proposed
+        system a fresh look verifies the posture again: out of its default posture, the
+        object is given to ADJUST (:class:`Toppled`), or given up when it was adjusted."""
         cfg = self.config
         last = ""
         for attempt in range(cfg.grasp_attempts):
@@ -606,6 +632,10 @@ class TidyupRun:
                 if not reply.objects:
                     raise StepFailed(f"object lost after a failed grasp ({last})")
                 obj = nearest(reply.objects, (cx, cy))
+                if cfg.system is System.PROPOSED and not self.verify(outcome, obj, support):
+                    if outcome.adjusted:  # (once is what the flow allows)
+                        raise StepFailed("knocked over by a failed grasp after its adjustment")
+                    raise Toppled(obj)
             try:
                 g = plan_top_grasp(obj.points_world.numpy(), support, cfg.grasp)
             except GraspError as exc:
@@ -621,7 +651,7 @@ class TidyupRun:
             )
             if ok:
                 self._held_tcp_height = g.tcp_height_m
-                return g
+                return g, obj
             self.robot.gripper(cfg.grasp.max_opening_m)
             self._lift_to(g.position_m, 0.15, None)
         raise StepFailed(f"grasp failed {cfg.grasp_attempts} times: {last}")
@@ -909,14 +939,14 @@ class TidyupRun:
             raise StepFailed(f"lifting: {r.reason}")
         if self._at_storage():  # picked from the storage table (after adjusting)
             self._carry_pose(g)
-            return
-        x, y, yaw = self.robot.base_pose()
-        sx, sy, syaw = self.site.storage_pose
-        ox, _, _ = self.site.overview_pose
-        self.robot.drive(ox, y, yaw, speed_m_s=0.3)
-        self._carry_pose(g)
-        self.robot.drive(ox, y, syaw, speed_m_s=0.3)
-        self.robot.drive(sx, sy, syaw, speed_m_s=0.3)
+        else:
+            x, y, yaw = self.robot.base_pose()
+            sx, sy, syaw = self.site.storage_pose
+            ox, _, _ = self.site.overview_pose
+            self.robot.drive(ox, y, yaw, speed_m_s=0.3)
+            self._carry_pose(g)
+            self.robot.drive(ox, y, syaw, speed_m_s=0.3)
+            self.robot.drive(sx, sy, syaw, speed_m_s=0.3)
         if not self.robot.gripper(0.0, duration_s=0.3).holding:
             raise StepFailed("the object fell while carrying it")
 

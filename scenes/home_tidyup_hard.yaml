@@ -29,7 +29,7 @@ robot:
 search_area:
   center_m: [1.2, 0.0]
   size_m: [0.65, 1.0]
-  min_separation_m: 0.08
+  min_separation_m: 0.06  # 0.08 m: 16 of seeds 0-19 lay ten objects out, 0.06 m: 19
 non_default_count: 3
 furniture:
   - kind: table

@@ -1102,7 +1102,11 @@ class TidyupRun:
                     f"something: {r.reason}); not let go"
                 )
         self.robot.gripper(self._release_opening(g), duration_s=0.8)
-        self._straight([x, y, high], tcp_yaw, duration_s=down, torso_m=torso)
+        # Up off the object before the base moves: where the straight line has no path
+        # without a joint jump near its top, joint-space moves through points along it (the
+        # base backed away from a far spot with the fingers still around a standing cracker
+        # box, and pulled it over).
+        self._straight([x, y, high], tcp_yaw, duration_s=down, torso_m=torso, fallback_moves=3)
 
     def check(self, outcome: ObjectOutcome) -> PlacementOffset | None:
         """Close the loop: look at the tray again and measure where the object went against

@@ -29,6 +29,7 @@ from services.posture.clip_verifier import ClipVerifier
 from services.posture.evaluation import Evaluation, ImageResult, Verifiers, evaluate
 from services.posture.fusion import Decision
 from services.posture.prompts import prompts_dir
+from services.tidyup.record import seconds
 
 app = typer.Typer(no_args_is_help=True, help="Rerun the papers' experiments in simulation.")
 console = Console()
@@ -272,8 +273,9 @@ def tidyup(
     for name, record in records.items():
         s = record.summary()
         console.print(
-            f"{name}: median sim time per placed object {s['median_sim_s_per_object']:.1f} s "
-            f"(adjusted {s['median_sim_s_adjusted']:.1f} s, plain {s['median_sim_s_plain']:.1f} s;"
+            f"{name}: median sim time per placed object {seconds(s['median_sim_s_per_object'])} "
+            f"(adjusted {seconds(s['median_sim_s_adjusted'])}, plain "
+            f"{seconds(s['median_sim_s_plain'])};"
             f" paper ~60 s, +30 s with an adjustment); wall {s['wall_s']:.0f} s; report "
             f"{record.directory / 'report.md'}"
         )

@@ -30,7 +30,7 @@ from services.evaluator.tidyup import fell, score
 from services.sim.spec import load_catalog, load_scene
 from services.tidyup.client import StepFailed
 from services.tidyup.flow import System, TaskEvent, TidyupConfig
-from services.tidyup.record import RunRecord, TrialResult
+from services.tidyup.record import RunRecord, TrialResult, seconds
 from services.tidyup.service import TidyupService
 from services.tidyup.site import site_map
 
@@ -225,7 +225,7 @@ def print_summary(record: RunRecord) -> None:
     console.print(table)
     console.print(
         f"{s['successes']}/{s['objects']} objects tidied; median sim time per placed object "
-        f"{s['median_sim_s_per_object']:.1f} s (paper: about 60 s)"
+        f"{seconds(s['median_sim_s_per_object'])} (paper: about 60 s)"
     )
 
 

@@ -66,6 +66,7 @@ def test_record_writes_lines_pictures_and_a_report(tmp_path) -> None:
     assert (run / "t0_obj0_mask.png").stat().st_size > 0
     report = (run / "report.md").read_text()
     assert "1 / 2 objects on the tray" in report
+    assert "61.0 s (with adjustment -, without 61.0 s)" in report  # none adjusted: no NaN
     assert "![trial 0: obj0 mask](t0_obj0_mask.png)" in report
     assert "no grasp: too wide" in report and "not on the tray" in report
     summary = json.loads((run / "summary.json").read_text())

@@ -16,6 +16,11 @@ import numpy as np
 from services.tidyup.flow import ObjectOutcome, TaskEvent
 
 
+def seconds(value: float) -> str:
+    """``12.3 s``, or ``-`` for a median over no objects (NaN)."""
+    return "-" if math.isnan(value) else f"{value:.1f} s"
+
+
 def _png(path: Path, image: np.ndarray) -> None:
     a = np.asarray(image)
     if a.dtype == bool:
@@ -108,8 +113,8 @@ class RunRecord:
             f"{s['successes']} / {s['objects']} objects on the tray, in the default posture, "
             f"overlapping nothing ({s['trials']} trial(s)). Sim time {s['sim_s']:.0f} s, wall "
             f"time {s['wall_s']:.0f} s. Median sim time per placed object "
-            f"{s['median_sim_s_per_object']:.1f} s (with adjustment "
-            f"{s['median_sim_s_adjusted']:.1f} s, without {s['median_sim_s_plain']:.1f} s).",
+            f"{seconds(s['median_sim_s_per_object'])} (with adjustment "
+            f"{seconds(s['median_sim_s_adjusted'])}, without {seconds(s['median_sim_s_plain'])}).",
             "",
             "| trial | seed | object | type | placed | evaluator | sim s | wall s | reason |",
             "|---|---|---|---|---|---|---|---|---|",

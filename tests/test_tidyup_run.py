@@ -162,9 +162,10 @@ def test_an_object_knocked_over_by_a_failed_grasp_is_adjusted_then_placed(tmp_pa
     stack = Stack(_scene(tmp_path, [], extra=lying), arm=MissesOnce, posture=FooledOnce)
     try:
         (outcome,) = stack.run()
-        infos = [(e.step.value, e.detail) for e in stack.events if e.phase == "info"]
-        assert MissesOnce.missed and outcome.adjusted and outcome.placed, (outcome, infos)
-        assert ("grasp", "a failed grasp knocked it out of its default posture") in infos, infos
+        said = [(e.step.value, e.phase, e.detail) for e in stack.events if e.detail]
+        assert MissesOnce.missed and outcome.adjusted and outcome.placed, (outcome, said)
+        knocked = ("grasp", "failed", "a failed grasp knocked it out of its default posture")
+        assert knocked in said and ("adjust", "info", "knocked over: adjusting it") in said, said
         (can,) = score(stack.truth(), stack.catalog, load_trays()).values()
         assert can.success, can
     finally:

@@ -290,8 +290,8 @@ class TidyupRun:
         obj, support = self._timed(outcome, Step.APPROACH, self.approach, outcome, target_xy)
         try:
             grasp, obj = self._verify_and_grasp(outcome, obj, support)
-        except Toppled as exc:  # verified again: not in its default posture now
-            self._event(outcome.index, Step.GRASP, "info", exc.reason)
+        except Toppled as exc:  # (the grasp step's failure says why)
+            self._event(outcome.index, Step.ADJUST, "info", "knocked over: adjusting it")
             grasp, obj = self._verify_and_grasp(outcome, exc.obj, support, checked=True)
         if outcome.adjusted:
             self._left_at.pop()  # picked up from the spot it was turned on

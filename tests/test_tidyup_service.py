@@ -69,6 +69,7 @@ def test_the_clock_after_a_sim_reset_is_the_new_one(bus_session) -> None:
                 break
             time.sleep(0.05)
         assert client.sim_time_s() == 341.0
+        time.sleep(0.5)  # the old clock's states still on their way arrive first
         threading.Timer(0.3, publish, args=(0.02,)).start()  # the reset sim's first state
         assert client.fresh_state().header.stamp_s == 0.02
         assert client.sim_time_s() == 0.02

@@ -64,12 +64,13 @@ def cluster_masks(
     rows, cols = np.nonzero(above)
     if len(rows) < config.min_object_points:
         return []
-    labels = voxel_dbscan(points[rows, cols], config)
+    above_points = points[rows, cols]
+    labels = voxel_dbscan(above_points, config)
     chroma = None if rgb is None else _chroma(rgb)[rows, cols]
     masks = []
     for label in np.unique(labels[labels >= 0]):
         sel = np.flatnonzero(labels == label)
-        parts = [sel] if chroma is None else colour_split(sel, chroma, points[rows, cols], config)
+        parts = [sel] if chroma is None else colour_split(sel, chroma, above_points, config)
         for part in parts:
             if len(part) < config.min_object_points:
                 continue

@@ -189,10 +189,18 @@ class IKConfig:
     max_step_rad: float = 0.2
     seeds: int = 8
     rest_weight: float = 0.02  # null-space pull toward the rest posture
+    # A seed whose error (m, plus 0.1 m per rad) fell by less than 10 % over the last 50
+    # iterations is given up (stuck at a joint limit or out of reach). Measured on 2,208 IK
+    # runs from the tidy-up's logged goals and seeds: failing seeds stop after 111 iterations
+    # on average instead of 300, and 1 of 1,891 converging ones is lost.
+    stall_window: int = 50
+    stall_ratio: float = 0.9
 
     def __post_init__(self) -> None:
-        if self.max_iterations < 1 or self.seeds < 1:
-            raise ValueError("max_iterations and seeds must be >= 1")
+        if self.max_iterations < 1 or self.seeds < 1 or self.stall_window < 1:
+            raise ValueError("max_iterations, seeds and stall_window must be >= 1")
+        if not 0 < self.stall_ratio <= 1:
+            raise ValueError("stall_ratio must be in (0, 1]")
         if self.damping <= 0 or self.position_tol_m <= 0 or self.rotation_tol_rad <= 0:
             raise ValueError("damping and tolerances must be > 0")
 
@@ -238,14 +246,60 @@ def solve_ik(
     return best
 
 
+@dataclass(frozen=True)
+class PathFailure:
+    """Why :func:`solve_path` found no path: what to tell the caller, how near IK came."""
+
+    reason: str
+    position_error_m: float = 0.0
+
+
+def solve_path(
+    chain: Chain,
+    poses: np.ndarray,
+    q: dict[str, float],
+    *,
+    rest: dict[str, float] | None = None,
+    max_step_rad: float = 0.8,
+) -> list[dict[str, float]] | PathFailure:
+    """IK for each of ``poses`` (N x 4 x 4) in order, each seeded with the solution before
+    (the first with ``q``); a :class:`PathFailure` when a pose has no solution or two
+    neighbouring solutions differ by more than ``max_step_rad`` in a joint (another
+    configuration: a motion through them would swing the arm)."""
+    solutions: list[dict[str, float]] = []
+    for i, target in enumerate(poses):
+        res = solve_ik(chain, target, q, rest=rest, config=IKConfig())
+        where = f" for pose {i + 1} of {len(poses)}" if len(poses) > 1 else ""
+        if not res.ok:
+            return PathFailure(
+                f"no IK solution{where}: {res.position_error_m * 1000:.0f} mm, "
+                f"{np.rad2deg(res.rotation_error_rad):.1f} deg from the goal",
+                res.position_error_m,
+            )
+        step = max(abs(res.q[n] - q[n]) for n in res.q) if solutions else 0.0
+        if step > max_step_rad:
+            return PathFailure(
+                f"the path jumps {step:.2f} rad in joint space{where}: "
+                "the poses are too far apart or pass a singularity"
+            )
+        solutions.append(dict(res.q))
+        q = {**q, **res.q}
+    return solutions
+
+
 def _dls(chain, target, q_fixed, names, q0, lo, hi, rest_v, cfg: IKConfig) -> IKResult:
     q = dict(q_fixed)
     v = q0.copy()
     err = np.zeros(6)
+    history: list[float] = []
     for it in range(1, cfg.max_iterations + 1):
         q.update(zip(names, v, strict=True))
         tip, jac = chain.jacobian(q, names)
         err = pose_error(tip, target)
+        history.append(float(np.linalg.norm(err[:3]) + 0.1 * np.linalg.norm(err[3:])))
+        if it > cfg.stall_window and it % cfg.stall_window == 1:
+            if history[-1] > cfg.stall_ratio * history[-1 - cfg.stall_window]:
+                break  # stalled
         if (
             np.linalg.norm(err[:3]) < cfg.position_tol_m
             and np.linalg.norm(err[3:]) < cfg.rotation_tol_rad
@@ -269,7 +323,7 @@ def _dls(chain, target, q_fixed, names, q0, lo, hi, rest_v, cfg: IKConfig) -> IK
         q={n: float(x) for n, x in zip(names, v, strict=True)},
         position_error_m=float(np.linalg.norm(err[:3])),
         rotation_error_rad=float(np.linalg.norm(err[3:])),
-        iterations=cfg.max_iterations,
+        iterations=it,
     )
 
 

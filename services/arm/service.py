@@ -28,7 +28,14 @@ import time
 
 import numpy as np
 
-from services.arm.kinematics import Chain, IKConfig, reconfiguration, solve_ik
+from services.arm.kinematics import (
+    Chain,
+    IKConfig,
+    PathFailure,
+    reconfiguration,
+    solve_ik,
+    solve_path,
+)
 from services.arm.messages import ArmReply, GripperCommand, PathGoal, PoseGoal
 from services.arm.robot_model import FETCH, RobotModel
 from services.bus import keys
@@ -197,29 +204,14 @@ class ArmService(Service):
     def _solve_path(
         self, poses: np.ndarray, q: dict[str, float]
     ) -> list[dict[str, float]] | ArmReply:
-        """IK for each pose in order, each seeded with the one before; a failed reply when a
-        pose has no solution or neighbouring solutions jump (another configuration)."""
-        solutions: list[dict[str, float]] = []
-        for i, target in enumerate(poses):
-            res = solve_ik(self.chain, target, q, rest=self.model.ready_pose, config=IKConfig())
-            where = f" for pose {i + 1} of {len(poses)}" if len(poses) > 1 else ""
-            if not res.ok:
-                return ArmReply(
-                    ok=False,
-                    reason=f"no IK solution{where}: {res.position_error_m * 1000:.0f} mm, "
-                    f"{np.rad2deg(res.rotation_error_rad):.1f} deg from the goal",
-                    position_error_m=res.position_error_m,
-                )
-            step = max(abs(res.q[n] - q[n]) for n in res.q) if solutions else 0.0
-            if step > self.max_path_step_rad:
-                return ArmReply(
-                    ok=False,
-                    reason=f"the path jumps {step:.2f} rad in joint space{where}: "
-                    "the poses are too far apart or pass a singularity",
-                )
-            solutions.append(dict(res.q))
-            q = {**q, **res.q}
-        return solutions
+        solved = solve_path(
+            self.chain, poses, q, rest=self.model.ready_pose, max_step_rad=self.max_path_step_rad
+        )
+        if isinstance(solved, PathFailure):
+            return ArmReply(
+                ok=False, reason=solved.reason, position_error_m=solved.position_error_m
+            )
+        return solved
 
     # --- skills ----------------------------------------------------------------------------
     def move_pose(self, goal: PoseGoal) -> ArmReply:

@@ -685,7 +685,14 @@ class TidyupRun:
             # swept the fingers through the tray and threw a cracker box off it).
             while hover[2] > above[2] and not self._reachable(g.tcp_to_world(hover), torso):
                 hover[2] -= 0.02
+            # By the carry point on the object's side, the hand turned to the grasp's yaw: the
+            # way over and down is then the way back to the carry pose reversed, on one arm
+            # configuration (from the other side of the base the way over began with a change
+            # of configuration, the one at the grasp had no straight way to the carry pose,
+            # and the joint-space move made instead threw 5 of 100 objects).
             tcp, hand_yaw = self._hand()
+            forward, left = CARRY_OFFSET_M
+            via = [*self._beside_base(forward, self._side_of(g.position_m) * left), hover[2]]
             r = self._straight(
                 [tcp[0, 3], tcp[1, 3], hover[2]],
                 hand_yaw,
@@ -694,6 +701,12 @@ class TidyupRun:
                 from_free_space=True,
                 fallback_moves=1,
             )
+            if r.ok:  # (one move that keeps the hand pointing down and its height even: the
+                # straight line from the other side had no path without a jump, and finding
+                # that out took 10 s)
+                r = self.robot.move_tcp(
+                    top_down_pose(via, g.yaw_rad), duration_s=2.5, torso_m=torso
+                )
             if r.ok:
                 r = self._straight(
                     hover, g.yaw_rad, duration_s=3.0, torso_m=torso, from_free_space=True
@@ -786,6 +799,12 @@ class TidyupRun:
         c, s = math.cos(yaw), math.sin(yaw)
         return np.array([x + forward_m * c - left_m * s, y + forward_m * s + left_m * c])
 
+    def _side_of(self, xyz) -> float:
+        """+1 for a point to the left of the base (or straight ahead), -1 to the right."""
+        x, y, yaw = self.robot.base_pose()
+        left = -(xyz[0] - x) * math.sin(yaw) + (xyz[1] - y) * math.cos(yaw)
+        return 1.0 if left >= 0 else -1.0
+
     def _table_spot(self, side: float) -> np.ndarray:
         """Where to stand an object on the storage table, on the left (``side`` +1) or right
         (-1) of the base: the first of ``SET_DOWN_SPOTS_M`` no object was left near, else the
@@ -857,9 +876,10 @@ class TidyupRun:
         )
         return near < 0.05 and tcp[2, 3] >= self._above_tray_z() - 0.02
 
-    def _carry_pose(self, g: TopGrasp) -> None:
-        """Hand high and to the left of the base, where the head camera's view of the tray
-        stays clear; it stays over that point of the base while the base drives and turns."""
+    def _carry_pose(self, g: TopGrasp, first_side: float = 1.0) -> None:
+        """Hand high and to the left of the base (``first_side`` -1: the right first), where
+        the head camera's view of the tray stays clear; it stays over that point of the base
+        while the base drives and turns."""
         cfg = self.config
         carry_z = self._carry_z(g)
         forward, left = CARRY_OFFSET_M
@@ -882,7 +902,7 @@ class TidyupRun:
         ok, r = reached(above)
         if not ok:
             raise StepFailed(f"carry pose: {r.reason}")
-        for side in (1.0, -1.0):  # the left side; the right one if the arm meets something
+        for side in (first_side, -first_side):  # the other side if the arm meets something
             ok, r = reached([*self._beside_base(forward, side * left), carry_z])
             if ok:
                 return
@@ -938,7 +958,7 @@ class TidyupRun:
         if not r.ok:
             raise StepFailed(f"lifting: {r.reason}")
         if self._at_storage():  # picked from the storage table (after adjusting)
-            self._carry_pose(g)
+            self._carry_pose(g, first_side=self._side_of(top))  # back the way the hand came
         else:
             x, y, yaw = self.robot.base_pose()
             sx, sy, syaw = self.site.storage_pose
@@ -1095,8 +1115,10 @@ class TidyupRun:
             raise StepFailed(f"the way down: {r.reason}")
         if not r.ok:
             left = self._hand()[0][2, 3] - z
-            if left > cfg.touch_down_tolerance_m:
-                self._straight([x, y, high], tcp_yaw, duration_s=down, torso_m=torso)
+            if left > cfg.touch_down_tolerance_m:  # (up before the base moves, as below)
+                self._straight(
+                    [x, y, high], tcp_yaw, duration_s=down, torso_m=torso, fallback_moves=3
+                )
                 raise Blocked(
                     f"blocked {left * 100:.0f} cm above the placement (the hand met "
                     f"something: {r.reason}); not let go"

@@ -265,7 +265,7 @@ def test_a_change_of_arm_configuration_keeps_the_hand_pointing_down() -> None:
 
     rng = np.random.default_rng(1)
     tested = 0
-    for trial in range(40):
+    for trial in range(120):
         a_xyz = [rng.uniform(0.4, 0.8), rng.uniform(-0.4, 0.4), rng.uniform(0.7, 1.1)]
         b_xyz = [rng.uniform(0.4, 0.8), rng.uniform(-0.4, 0.4), rng.uniform(0.7, 1.1)]
         a_yaw, b_yaw = rng.uniform(-3, 3), rng.uniform(-3, 3)
@@ -313,3 +313,37 @@ def test_only_the_folded_arm_counts_as_tucked() -> None:
     carry = {**FETCH.ready_pose, "shoulder_pan_joint": 1.2, "shoulder_lift_joint": -0.3}
     assert not FETCH.is_tucked(carry)
     assert not FETCH.is_tucked({**STOW_QPOS, "elbow_flex_joint": 1.0})
+
+
+def test_a_continuous_joint_is_solved_the_nearest_turn_from_where_it_is() -> None:
+    """IK from an arm whose roll joints have turned past +-pi: a solution found from another
+    seed puts each continuous joint within half a turn of where it is (a whole turn more, the
+    same hand pose, was commanded as a 6-9 rad swing of the arm)."""
+    from services.arm.kinematics import solve_ik
+
+    chain = _chain()
+    names = chain.active
+    lo, hi = chain.limits(names)
+    endless = [
+        n for n, a, b in zip(names, lo, hi, strict=True) if not (np.isfinite(a) or np.isfinite(b))
+    ]
+    assert len(endless) == 3  # upper arm, forearm and wrist roll
+    rng = np.random.default_rng(3)
+    base = {j.name: 0.0 for j in chain.movable} | {FETCH.torso_joint: 0.3}
+    other_seed = 0
+    for _ in range(30):
+        q_now = base | FETCH.ready_pose | {n: rng.uniform(-3 * np.pi, 3 * np.pi) for n in endless}
+        goal = base | {
+            n: rng.uniform(max(a, -2), min(b, 2)) for n, a, b in zip(names, lo, hi, strict=True)
+        }
+        target, _ = chain.fk(goal)
+        res = solve_ik(chain, target, q_now, rest=FETCH.ready_pose)
+        if not res.ok:
+            continue
+        reached = chain.fk({**q_now, **res.q})[0]  # (the same pose, within IK's tolerances)
+        assert np.allclose(reached[:3, 3], target[:3, 3], atol=3e-3)
+        assert np.allclose(reached[:3, :3], target[:3, :3], atol=0.02)
+        for n in endless:
+            assert abs(res.q[n] - q_now[n]) <= np.pi + 1e-9, (n, res.q[n], q_now[n])
+        other_seed += any(abs(res.q[n] - goal[n]) > 1.0 for n in endless)
+    assert other_seed >= 5  # (most solutions came from a seed other than where the arm is)

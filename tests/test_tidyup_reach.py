@@ -23,9 +23,7 @@ from services.tidyup.flow import CARRY_OFFSET_M, SET_DOWN_SPOTS_M, TidyupConfig
 from services.tidyup.grasp import top_down_pose
 from services.tidyup.site import site_map
 
-CHAIN = Chain.from_urdf(
-    FETCH.urdf_path(), FETCH.root_link, FETCH.tcp_link, list(FETCH.arm_joints)
-)
+CHAIN = Chain.from_urdf(FETCH.urdf_path(), FETCH.root_link, FETCH.tcp_link, list(FETCH.arm_joints))
 SITE = site_map(load_scene("home_tidyup"))
 CONFIG = TidyupConfig()
 

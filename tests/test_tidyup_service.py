@@ -53,6 +53,7 @@ def test_the_clock_after_a_sim_reset_is_the_new_one(bus_session) -> None:
 
     pub = bus_session.declare_publisher(keys.joint_state())
     client = RobotClient(bus_session)
+    reset = None
 
     def publish(stamp_s: float) -> None:
         pub.put(
@@ -70,9 +71,12 @@ def test_the_clock_after_a_sim_reset_is_the_new_one(bus_session) -> None:
             time.sleep(0.05)
         assert client.sim_time_s() == 341.0
         time.sleep(0.5)  # the old clock's states still on their way arrive first
-        threading.Timer(0.3, publish, args=(0.02,)).start()  # the reset sim's first state
+        reset = threading.Timer(0.3, publish, args=(0.02,))  # the reset sim's first state
+        reset.start()
         assert client.fresh_state().header.stamp_s == 0.02
         assert client.sim_time_s() == 0.02
     finally:
+        if reset is not None:  # (its put may still hold the publisher: "Already borrowed")
+            reset.join()
         client.close()
         pub.undeclare()

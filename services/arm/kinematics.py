@@ -228,9 +228,20 @@ def solve_ik(
     seeds = [np.array([q_now.get(n, 0.0) for n in names]), rest_v]
     seeds += [rng.uniform(lo_f, hi_f) for _ in range(max(0, cfg.seeds - 2))]
     best: IKResult | None = None
+    now_v = seeds[0]
+    endless = ~np.isfinite(lo) & ~np.isfinite(hi)  # continuous joints
     for seed in seeds:
         res = _dls(chain, target, q_now, names, np.clip(seed, lo, hi), lo, hi, rest_v, cfg)
         if res.ok:
+            # A continuous joint's angle the nearest turn to where it is: a solution a whole
+            # turn away (a seed's, or a drift) commanded the arm through a 6-9 rad swing.
+            v = np.array([res.q[n] for n in names])
+            v[endless] = (
+                now_v[endless]
+                + np.remainder(v[endless] - now_v[endless] + np.pi, 2 * np.pi)
+                - np.pi
+            )
+            res.q = {n: float(x) for n, x in zip(names, v, strict=True)}
             dist = sum((res.q[n] - q_now.get(n, 0.0)) ** 2 for n in names)
             if (
                 best is None
@@ -362,9 +373,11 @@ def reconfiguration(
     even joint-space blend of the two ends, ``step_rad`` apart at most, projected onto those
     two constraints by damped least squares from the waypoint before (the smallest joint
     change that meets them). None when a waypoint cannot be projected within the tolerances
-    (joint limits in the way) or the projected waypoints end too far from the goal to join
-    it (they drifted to another branch; about 4 in 10 random pairs of Fetch configurations
-    holding the hand down): the caller then moves in joint space as before."""
+    (joint limits in the way), two projected waypoints lie more than ``2 * step_rad`` apart
+    (the straight joint segment between them tipped the hand 19 deg once), or they end too
+    far from the goal to join it (they drifted to another branch; about 4 in 10 random pairs
+    of Fetch configurations holding the hand down): the caller then moves in joint space as
+    before."""
     names = chain.active
     lo, hi = chain.limits(names)
     a = np.array([q_from.get(n, 0.0) for n in names])
@@ -404,6 +417,9 @@ def reconfiguration(
         angle = math.acos(float(np.clip(tip[:3, 0] @ want_axis, -1.0, 1.0)))
         if angle > axis_tol_rad or abs(tip[2, 3] - want_z) > height_tol_m:
             return None
+        before = np.array([waypoints[-1][n] for n in names]) if waypoints else a
+        if np.max(np.abs(v - before)) > 2 * step_rad:  # the projection jumped: the straight
+            return None  # joint segment there would not keep the pointing (19 deg seen)
         waypoints.append(dict(zip(names, v.tolist(), strict=True)))
     # The last projected waypoint must lead to the end without a jump of its own.
     if len(waypoints) > 1:

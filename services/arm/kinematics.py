@@ -190,9 +190,10 @@ class IKConfig:
     seeds: int = 8
     rest_weight: float = 0.02  # null-space pull toward the rest posture
     # A seed whose error (m, plus 0.1 m per rad) fell by less than 10 % over the last 50
-    # iterations is given up (stuck at a joint limit or out of reach). Measured on 2,208 IK
-    # runs from the tidy-up's logged goals and seeds: failing seeds stop after 111 iterations
-    # on average instead of 300, and 1 of 1,891 converging ones is lost.
+    # iterations is given up (stuck at a joint limit or out of reach). Measured on 3,184 IK
+    # runs from the tidy-up's logged goals and seeds: failing seeds stop after 112 iterations
+    # on average instead of 300, and 7 of 2,759 converging ones are lost (another seed may
+    # still solve the pose); a solve that fails takes 250 ms instead of 725 ms.
     stall_window: int = 50
     stall_ratio: float = 0.9
 
@@ -302,15 +303,16 @@ def _dls(chain, target, q_fixed, names, q0, lo, hi, rest_v, cfg: IKConfig) -> IK
     q = dict(q_fixed)
     v = q0.copy()
     err = np.zeros(6)
-    history: list[float] = []
+    window_start = math.inf  # the error at the start of this stall window
     for it in range(1, cfg.max_iterations + 1):
         q.update(zip(names, v, strict=True))
         tip, jac = chain.jacobian(q, names)
         err = pose_error(tip, target)
-        history.append(float(np.linalg.norm(err[:3]) + 0.1 * np.linalg.norm(err[3:])))
-        if it > cfg.stall_window and it % cfg.stall_window == 1:
-            if history[-1] > cfg.stall_ratio * history[-1 - cfg.stall_window]:
+        if it % cfg.stall_window == 1 or cfg.stall_window == 1:
+            e = float(np.linalg.norm(err[:3]) + 0.1 * np.linalg.norm(err[3:]))
+            if e > cfg.stall_ratio * window_start:
                 break  # stalled
+            window_start = e
         if (
             np.linalg.norm(err[:3]) < cfg.position_tol_m
             and np.linalg.norm(err[3:]) < cfg.rotation_tol_rad

@@ -701,9 +701,9 @@ class TidyupRun:
                 from_free_space=True,
                 fallback_moves=1,
             )
-            if r.ok:  # (one move that keeps the hand pointing down and its height even: the
-                # straight line from the other side had no path without a jump, and finding
-                # that out took 10 s)
+            if r.ok:  # (one move, keeping the hand pointing down where the arm service finds
+                # a way: the straight line from the other side had no path without a jump,
+                # and finding that out took 10 s)
                 r = self.robot.move_tcp(
                     top_down_pose(via, g.yaw_rad), duration_s=2.5, torso_m=torso
                 )

@@ -133,10 +133,14 @@ def test_trajectory_passes_its_via_points_at_rest_only_at_the_ends() -> None:
     assert step > 0.01
 
 
-def test_a_standing_can_a_little_off_vertical_settles_upright() -> None:
-    """A chips can (7.5 x 25 cm) let go 1.7 deg off vertical on the storage table settles
-    upright, as a real one does (with PhysX's persistent contact manifolds it rocked itself
-    over within 4 s), and its inertia is its own mass's (not the default density's)."""
+@pytest.mark.parametrize("where", ["storage_table", "tray"])
+def test_a_standing_can_let_go_off_vertical_settles_upright(where: str) -> None:
+    """A chips can (7.5 x 25 cm) let go 3-12 deg off vertical, still or spinning, on the
+    storage table beside the tray or on the tray's floor settles upright, as a real one
+    does. On PhysX box furniture its tilt grew by itself and 11 of 16 such releases ended
+    with the can lying (and with persistent contact manifolds even 1.7 deg rocked it over);
+    the furniture's collision meshes have finely cut top faces (world.box_mesh). Also: the
+    can's inertia is its own mass's (not the default density's)."""
     import math
 
     import sapien
@@ -149,20 +153,20 @@ def test_a_standing_can_a_little_off_vertical_settles_upright() -> None:
     solid = body.mass * (3 * r * r + h * h) / 12  # a solid cylinder about a horizontal axis
     assert body.mass == pytest.approx(0.205)
     assert max(body.inertia) == pytest.approx(solid, rel=0.05)
-    top = world.furniture["storage_table"].top_z_m
-    tilt = math.radians(1.7)
-    entity.set_pose(
-        sapien.Pose(
-            [0.3, -1.6, top + h / 2 + 0.001], [math.cos(tilt / 2), math.sin(tilt / 2), 0, 0]
-        )
-    )
-    worst = 0.0
-    for _ in range(int(5.0 / world.dt_s)):
-        world.scene.step()
+    top = world.furniture[where].top_z_m
+    x, y = (0.3, -1.6) if where == "storage_table" else (0.1, -1.55)
+    left = []
+    for tilt_deg, spin in [(3, (0, 0, 0)), (6, (0, 0, 2.0)), (9, (0.5, 0, 0)), (12, (0.3, 0.3, 1))]:
+        tilt = math.radians(tilt_deg)
+        z = top + h / 2 * math.cos(tilt) + r * math.sin(tilt) + 0.0005  # on its rim
+        entity.set_pose(sapien.Pose([x, y, z], [math.cos(tilt / 2), math.sin(tilt / 2), 0, 0]))
+        body.set_linear_velocity([0, 0, 0])
+        body.set_angular_velocity(list(spin))
+        for _ in range(int(8.0 / world.dt_s)):
+            world.scene.step()
         up = entity.pose.to_transformation_matrix()[:3, 2]
-        worst = max(worst, math.degrees(math.acos(min(1.0, abs(up[2])))))
-    assert worst < 3.0, f"tilted up to {worst:.1f} deg"
-    assert entity.pose.p[2] == pytest.approx(top + h / 2, abs=0.005)  # standing on the table
+        left.append((math.degrees(math.acos(min(1.0, abs(up[2])))), entity.pose.p[2] - top))
+    assert all(t < 1.0 and z == pytest.approx(h / 2, abs=0.003) for t, z in left), left
 
 
 def test_the_wrist_roll_turns_more_than_a_full_turn_and_stops_there() -> None:

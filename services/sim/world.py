@@ -6,6 +6,7 @@ Deterministic: the same spec and seed give the same actors at the same poses. Se
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import cv2
@@ -76,19 +77,74 @@ def _pose(rotation: np.ndarray, position) -> sapien.Pose:
     return sapien.Pose(p=np.asarray(position, float), q=matrix_to_quat_wxyz(rotation))
 
 
-def _add_box(builder, phys_mat, center, half, color, rotation=np.eye(3)) -> None:
-    pose = _pose(rotation, center)
-    builder.add_box_collision(pose=pose, half_size=half, material=phys_mat)
-    builder.add_box_visual(pose=pose, half_size=half, material=_material(color))
+# A box's outward-facing triangles from its 8 corners (corner i: bit 0 x, 1 y, 2 z), less the
+# top face (+z), which box_mesh tessellates.
+_BOX_SIDES_AND_BOTTOM = np.array(
+    [
+        [0, 2, 1],
+        [1, 2, 3],  # -z
+        [0, 1, 4],
+        [1, 5, 4],  # -y
+        [2, 6, 3],
+        [3, 6, 7],  # +y
+        [0, 4, 2],
+        [2, 4, 6],  # -x
+        [1, 3, 5],
+        [3, 7, 5],  # +x
+    ],
+    np.uint32,
+)
+SUPPORT_CELL_M = 0.04  # the largest triangle leg on a top face (smaller than any object's base)
+
+
+def box_mesh(boxes, cell_m: float = SUPPORT_CELL_M) -> tuple[np.ndarray, np.ndarray]:
+    """One triangle mesh (vertices, triangles) of axis-aligned boxes (center, half_size),
+    each box's top face a grid of cells no larger than ``cell_m``."""
+    signs = np.array([[(i >> k & 1) * 2 - 1 for k in range(3)] for i in range(8)], float)
+    verts: list[np.ndarray] = []
+    tris: list[np.ndarray] = []
+    count = 0
+    for c, h in boxes:
+        c, h = np.asarray(c, float), np.asarray(h, float)
+        verts.append(c + signs * h)
+        tris.append(_BOX_SIDES_AND_BOTTOM + count)
+        count += 8
+        nx, ny = (max(1, math.ceil(2 * h[k] / cell_m)) for k in (0, 1))
+        xs = np.linspace(c[0] - h[0], c[0] + h[0], nx + 1)
+        ys = np.linspace(c[1] - h[1], c[1] + h[1], ny + 1)
+        gx, gy = np.meshgrid(xs, ys)  # row j: y = ys[j]
+        verts.append(np.c_[gx.ravel(), gy.ravel(), np.full(gx.size, c[2] + h[2])])
+        a = (np.arange(ny)[:, None] * (nx + 1) + np.arange(nx)[None, :]).ravel() + count
+        b, d = a + 1, a + nx + 2
+        tris.append(np.r_[np.c_[a, b, d], np.c_[a, d, a + nx + 1]])
+        count += gx.size
+    return np.concatenate(verts).astype(np.float32), np.concatenate(tris).astype(np.uint32)
 
 
 def _build_static_boxes(scene, name, boxes, color, center_xy, yaw, phys_mat) -> sapien.Entity:
-    """A static body made of boxes given in its local frame as (center, half_size)."""
+    """A static body made of boxes given in its local frame as (center, half_size).
+
+    Its collision shape is one triangle mesh of the boxes with finely cut top faces, not PhysX
+    boxes. On a PhysX box table a chips can let go 3-12 deg off vertical (still or spinning)
+    stood in 5 of 16 releases: its tilt grew by itself, 3 to 90 deg in 8 s (a 32-sided convex
+    prism was no better, nor were persistent contact manifolds, more solver iterations or
+    angular damping); on a mesh with two triangles per face, 0-2 of 16 stood away from the
+    face's diagonal; with the top cut into 3-10 cm cells, 16 of 16 settle upright within
+    10 s, as on the ground plane. tests/test_sim_world.py keeps this."""
     b = scene.create_actor_builder()
     for c, h in boxes:
-        _add_box(b, phys_mat, c, h, color)
-    entity = b.build_static(name=name)
+        b.add_box_visual(pose=_pose(np.eye(3), c), half_size=h, material=_material(color))
+    entity = sapien.Entity()
+    entity.name = name
+    entity.add_component(b.build_render_component())
+    body = sapien.physx.PhysxRigidStaticComponent()
+    verts, tris = box_mesh(boxes)
+    body.attach(
+        sapien.physx.PhysxCollisionShapeTriangleMesh(verts, tris, np.ones(3, np.float32), phys_mat)
+    )
+    entity.add_component(body)
     entity.set_pose(_pose(rot_z(yaw), [center_xy[0], center_xy[1], 0.0]))
+    scene.add_entity(entity)
     return entity
 
 
@@ -279,7 +335,9 @@ def _new_scene() -> sapien.Scene:
     """A scene without PhysX's persistent contact manifolds (PCM). With them, a cylinder
     standing on a flat face rocks itself over: a chips can left 1.7 deg off vertical on a
     table tips over within 4 s (tilt 1.7, 3.4, 9.5, 90 deg at 1 s steps; a box the same size
-    settles flat); without, it settles upright. tests/test_sim_world.py keeps this."""
+    settles flat). That was on a PhysX box table; on the furniture's cut meshes
+    (:func:`_build_static_boxes`) with them, cans let go off vertical stand but wobble 3-6 deg
+    without settling; without them they settle upright. tests/test_sim_world.py keeps this."""
     config = sapien.physx.get_scene_config()
     config.enable_pcm = False
     sapien.physx.set_scene_config(config)

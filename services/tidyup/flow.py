@@ -411,7 +411,10 @@ class TidyupRun:
                 support_offset_m=float(support.offset_m),
             )
         )
-        self._event(outcome.index, Step.VERIFY, "info", f"{reply.decision.value}: {reply.reason}")
+        scores = "; ".join(f"{v.verifier}: {v.detail}" for v in reply.verifiers)
+        self._event(
+            outcome.index, Step.VERIFY, "info", f"{reply.decision.value}: {reply.reason} ({scores})"
+        )
         return reply.decision.value == "default"
 
     def adjust(

@@ -103,6 +103,9 @@ def test_an_upright_can_goes_onto_the_tray(tmp_path) -> None:
         assert {Step.SEARCH, Step.APPROACH, Step.VERIFY, Step.GRASP, Step.TRANSPORT} <= done
         assert {Step.TRAY, Step.PACK, Step.PLACE, Step.CHECK} <= done
         assert outcome.observed_error_mm is not None and outcome.observed_error_mm < 30
+        # CLIP was given the camera's picture and the object's mask (it may lack weights).
+        (verdict,) = [e.detail for e in stack.events if e.step is Step.VERIFY and e.phase == "info"]
+        assert "clip: " in verdict and "carries no image" not in verdict, verdict
     finally:
         stack.close()
 

@@ -403,15 +403,26 @@ class TidyupRun:
         return obj, support
 
     def verify(self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane) -> bool:
+        """The posture service's verdict on the object as just seen: its cloud for the
+        geometric verifier, and for CLIP the head camera's picture (the robot has not moved
+        since the look that found the object) with the object's mask in it."""
+        rgb = self.robot.snapshot()
+        mask = obj.image_mask.numpy()
+        frame = rgb.shape[:2] == mask.shape  # (another resolution: the cloud alone)
         reply = self.robot.posture(
             PostureRequest(
                 object_type=outcome.object_type,
                 points_world=obj.points_world,
                 support_normal=tuple(float(v) for v in support.normal),
                 support_offset_m=float(support.offset_m),
+                rgb=NDArray.of(rgb) if frame else None,
+                mask=NDArray.of(mask.astype(bool)) if frame else None,
             )
         )
-        scores = "; ".join(f"{v.verifier}: {v.detail}" for v in reply.verifiers)
+        scores = "; ".join(  # (an unavailable one without its how-to-fix)
+            f"{v.verifier}: {v.detail if v.p_default is not None else v.detail.split(';')[0]}"
+            for v in reply.verifiers
+        )
         self._event(
             outcome.index, Step.VERIFY, "info", f"{reply.decision.value}: {reply.reason} ({scores})"
         )

@@ -12,6 +12,7 @@ from services.tidyup.grasp import (
     GraspConfig,
     GraspError,
     plan_adjustment,
+    plan_tip,
     plan_top_grasp,
     stamp_footprint,
     top_down_pose,
@@ -155,3 +156,51 @@ def test_stamped_footprint_turns_like_the_packer() -> None:
     assert out.sum() == mask.sum()
     assert np.ptp(ys) + 1 == 27 and np.ptp(xs) + 1 == 5  # now long along y
     assert (xs.mean(), ys.mean()) == pytest.approx((30.0, 30.0), abs=0.6)
+
+
+def test_a_box_too_wide_to_grasp_across_where_it_lies_is_pushed_over_its_base_edge() -> None:
+    """A cracker box on its wide face (210 x 160 x 60 mm, base face looking along +x): the
+    fingers cannot close across its 160 mm, so it is pushed from its far end (-x) up and over
+    the bottom edge of its base face, which stays put as the pivot."""
+    cfg = GraspConfig(max_opening_m=0.14)
+    pts = box_cloud((0.21, 0.16, 0.06), centre=(1.0, 0.2))
+    tip = plan_tip(pts, FLOOR, np.array([1.0, 0.0, 0.0]), cfg)
+    assert tip is not None
+    np.testing.assert_allclose(tip.push_xy, [1.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(tip.pivot_m, [1.105, 0.2, 0.0], atol=0.004)
+    assert tip.length_m == pytest.approx(0.21, abs=0.005)
+    assert tip.height_m == pytest.approx(0.06, abs=0.003)
+    # Standing on its base face, 60 mm deep along the push, against the pivot.
+    np.testing.assert_allclose(tip.standing_xy, [1.075, 0.2], atol=0.004)
+    # The fingers' fronts push: the closing axis lies across the push.
+    assert abs(math.cos(tip.yaw_rad)) == pytest.approx(0.0, abs=1e-9)
+    arc = [tip.tcp_m(tip.contact_m(0.0, inset_m=0.0), cfg)] + [p[:3, 3] for p in tip.arc(cfg)]
+    tips = [xyz - [0, 0, cfg.finger_tip_m] for xyz in arc]  # the fingers' ends
+    fronts = [t + [cfg.finger_half_width_m, 0, 0] for t in tips]
+    # It starts touching the far face, low (25 mm up)...
+    np.testing.assert_allclose(fronts[0][[0, 2]], [0.895, 0.025], atol=0.006)
+    # ...pressing in (15 mm once past 10 deg), each pressed point then the same distance from
+    # the pivot edge (the point of the box it presses turns about that edge)...
+    radii = [math.hypot(f[0] - tip.pivot_m[0], f[2]) for f in fronts]
+    assert np.all(np.diff(radii[:4]) < 0)
+    assert np.ptp(radii[3:]) < 1e-9
+    assert radii[0] - radii[-1] == pytest.approx(0.015, abs=0.002)
+    # ...rising to where the far face is once the box stands (its top, 210 mm up, less the
+    # press).
+    assert fronts[-1][2] == pytest.approx(0.21 - tip.inset_m, abs=0.01)
+    assert min(f[2] for f in fronts) >= 0.02  # (the fingers off the floor)
+    # Backing off the face the push ended on goes up and back, not into the box.
+    away = tip.away_xyz(0.04) - tip.contact_m(math.radians(tip.end_deg))
+    assert away[2] > 0.035 and away[0] < 0
+
+
+@pytest.mark.parametrize(
+    ("cloud", "normal"),
+    [
+        (box_cloud((0.21, 0.06, 0.16)), [1.0, 0, 0]),  # the box on its side: 60 mm across
+        (cylinder_cloud(0.0375, 0.25, [1, 0, 0], [1.0, 0.0, 0.0375]), [1.0, 0, 0]),  # chips
+        (box_cloud((0.16, 0.21, 0.06)), [0, 0, -1.0]),  # base face down: nothing to turn
+    ],
+)
+def test_no_push_where_a_grasp_across_fits_or_nothing_is_to_turn(cloud, normal) -> None:
+    assert plan_tip(cloud, FLOOR, np.array(normal), GraspConfig(max_opening_m=0.14)) is None

@@ -132,6 +132,32 @@ def test_a_lying_can_is_stood_up_then_placed(tmp_path) -> None:
         stack.close()
 
 
+def test_a_box_too_wide_to_grasp_where_it_lies_is_pushed_up_onto_its_base_then_placed(
+    tmp_path,
+) -> None:
+    """A cracker box on its wide face, 160 mm across for the 140 mm gripper, its base face
+    looking back at where the robot comes from: the robot drives round it, pushes it over its
+    base face's edge with the closed fingers, sees it standing (verified default), picks it
+    from there and places it on the tray."""
+    lying = "  - {type: cracker_box, posture: lying, pose: {x_m: 1.15, y_m: 0.0, yaw_deg: 90}}\n"
+    stack = Stack(_scene(tmp_path, [], extra=lying))
+    try:
+        (outcome,) = stack.run()
+        infos = [e.detail for e in stack.events if e.phase == "info"]
+        assert outcome.adjusted and outcome.placed, (outcome, infos)
+        assert any("pushing it over its base edge" in d for d in infos), infos
+        assert not any(d.startswith("set down turned") for d in infos), infos
+        verdicts = [e.detail.split(":")[0] for e in stack.events if e.step is Step.VERIFY]
+        assert [v for v in verdicts if v in ("default", "non_default")] == [
+            "non_default",
+            "default",
+        ], verdicts
+        (box,) = score(stack.truth(), stack.catalog, load_trays()).values()
+        assert box.success, box  # on the tray, standing on an end, alone
+    finally:
+        stack.close()
+
+
 def test_an_object_knocked_over_by_a_failed_grasp_is_adjusted_then_placed(tmp_path) -> None:
     """A fresh look after a failed grasp verifies the posture again: out of its default posture
     the object goes to the adjustment, and what is packed is the mask seen last. The knock is

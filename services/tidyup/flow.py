@@ -46,8 +46,10 @@ from services.tidyup.client import RobotClient, StepFailed, StepTimeout
 from services.tidyup.grasp import (
     GraspConfig,
     GraspError,
+    Tip,
     TopGrasp,
     plan_adjustment,
+    plan_tip,
     plan_top_grasp,
     stamp_footprint,
     top_down_pose,
@@ -293,7 +295,7 @@ class TidyupRun:
         except Toppled as exc:  # (the grasp step's failure says why)
             self._event(outcome.index, Step.ADJUST, "info", "knocked over: adjusting it")
             grasp, obj = self._verify_and_grasp(outcome, exc.obj, support, checked=True)
-        if outcome.adjusted:
+        if outcome.adjusted and self._at_storage():
             self._left_at.pop()  # picked up from the spot it was turned on
         self._held_grasp = grasp
         self._timed(outcome, Step.TRANSPORT, self.transport, grasp)
@@ -439,19 +441,22 @@ class TidyupRun:
         horizontal TCP below about 0.23 m: the forearm meets the base), so the turned object
         is set down on the storage table beside the tray, where the head camera looks at it
         again; the flow then grasps it from there like any upright object, with the mask of
-        its default posture from that re-observation."""
+        its default posture from that re-observation.
+
+        An object the fingers cannot close across where it lies (a cracker box on its wide
+        face: 160 mm, the gripper opens 140) is pushed over its base face's edge instead
+        (:class:`Tip`, :meth:`_tip_over`) and, seen standing, picked from the floor."""
         cfg = self.config
         points = obj.points_world.numpy().astype(float)
-        face = self.robot.base_face(
-            BaseFaceRequest(points=obj.points_world, object_type=outcome.object_type)
-        )
-        n = np.array(face.normal, float)
-        self._event(
-            outcome.index,
-            Step.ADJUST,
-            "info",
-            f"base face normal ({n[0]:.2f}, {n[1]:.2f}, {n[2]:.2f})",
-        )
+        n = self._base_normal(outcome, obj)
+        # Too wide to grasp across where it lies (a box on its wide face): pushed over its
+        # base face's edge instead; when it does not end standing, on as below.
+        if (tip := plan_tip(points, support, n, cfg.grasp)) is not None:
+            obj, support, standing = self._tip_over(outcome, tip)
+            if standing:
+                return obj, support
+            points = obj.points_world.numpy().astype(float)
+            n = self._base_normal(outcome, obj)
         try:
             plan = plan_adjustment(points, support, n, cfg.grasp)
         except GraspError as exc:
@@ -490,6 +495,94 @@ class TidyupRun:
         if not self.verify(outcome, again, support):
             raise StepFailed("still not in its default posture after the adjustment")
         return again, support
+
+    def _base_normal(self, outcome: ObjectOutcome, obj: PerceivedObject) -> np.ndarray:
+        face = self.robot.base_face(
+            BaseFaceRequest(points=obj.points_world, object_type=outcome.object_type)
+        )
+        n = np.array(face.normal, float)
+        self._event(
+            outcome.index,
+            Step.ADJUST,
+            "info",
+            f"base face normal ({n[0]:.2f}, {n[1]:.2f}, {n[2]:.2f})",
+        )
+        return n
+
+    def _tip_over(self, outcome: ObjectOutcome, tip: Tip) -> tuple[PerceivedObject, Plane, bool]:
+        """Push the object over its base face's edge (:class:`Tip`) with the closed fingers,
+        from behind the far face, facing the push; look at where it should stand and verify.
+        Returns the object as seen then, its support and whether it is in its default posture
+        (a push that fails, or leaves nothing seen there, gives the object up)."""
+        cfg = self.config
+        g = cfg.grasp
+        px, py = tip.push_xy
+        self._event(
+            outcome.index,
+            Step.ADJUST,
+            "info",
+            f"{tip.length_m * 1000:.0f} x {tip.height_m * 1000:.0f} mm lying, too wide to grasp "
+            f"across: pushing it over its base edge",
+        )
+        # The base behind the object, facing the push, the arc's middle reach_m ahead; it
+        # drives there around the object.
+        mid = tip.tcp_m(tip.contact_m(math.radians(0.5 * tip.end_deg)), g)
+        centre = tip.pivot_m[:2] - 0.5 * tip.length_m * tip.push_xy
+        self._stow_for_driving()
+        self._drive_around(
+            centre, mid[0] - cfg.reach_m * px, mid[1] - cfg.reach_m * py, math.atan2(py, px)
+        )
+        torso = cfg.approach_torso_m
+        self.robot.gripper(0.0)
+        start = tip.tcp_m(tip.contact_m(0.0, inset_m=-0.04), g)
+        r = self.robot.move_tcp(
+            top_down_pose(start + [0, 0, 0.12], tip.yaw_rad), duration_s=3.0, torso_m=torso
+        )
+        if not r.ok and not (0 < r.position_error_m < 0.03):
+            raise StepFailed(f"push: over the object: {r.reason}")
+        touch = tip.tcp_m(tip.contact_m(0.0, inset_m=0.0), g)
+        for xyz, what in ((start, "down behind it"), (touch, "to it")):
+            r = self._straight(xyz, tip.yaw_rad, duration_s=1.5, torso_m=torso)
+            if not r.ok and not r.reason.startswith("stopped"):
+                raise StepFailed(f"push: {what}: {r.reason}")
+        r = self._path(tip.arc(g), duration_s=4.0, torso_m=torso, fallback=[])
+        if not r.ok and not r.reason.startswith("stopped"):
+            raise StepFailed(f"push: the arc: {r.reason}")
+        # Away from the face the push ended on (on top of the object, standing), then up.
+        pose, _ = self._hand()
+        away = tip.tcp_m(tip.away_xyz(0.04), g)
+        self._translate(pose, away, 1.0, torso)
+        self._translate(pose, away + [0, 0, 0.12], 1.0, torso)
+        # Back where a pick is made from (reach_m behind it, facing +x), looking at it.
+        self._stow_for_driving()
+        cx, cy = tip.standing_xy
+        self._drive_around(tip.standing_xy, cx - cfg.reach_m, cy, 0.0)
+        self.robot.look_at([cx, cy, 0.05])
+        reply = self.robot.objects(cfg.mm_per_px, roi=(float(cx), float(cy), 0.2))
+        again = nearest(reply.objects, (cx, cy)) if reply.objects else None
+        if again is None or distance_xy(again, (cx, cy)) > 0.12:
+            self._view(f"obj{outcome.index}_view_adjusted")
+            raise StepFailed("pushed over: the object is not where it should stand")
+        support = Plane(normal=np.array(reply.support_normal), offset_m=reply.support_offset_m)
+        self.images(f"obj{outcome.index}_mask_adjusted", again.top_mask.numpy())
+        self._view(f"obj{outcome.index}_view_adjusted")
+        standing = self.verify(outcome, again, support)
+        return again, support, standing
+
+    def _drive_around(self, around_xy, x_m: float, y_m: float, yaw_rad: float) -> None:
+        """Drive the base to (x, y, yaw) around the point ``around_xy`` (an object on the
+        floor): along the circle about it no nearer than either end, in chords of at most
+        45 deg (they pass 0.92 of that radius from it), facing it, then to the goal."""
+        bx, by, _ = self.robot.base_pose()
+        c = np.asarray(around_xy, float)
+        a0, a1 = math.atan2(by - c[1], bx - c[0]), math.atan2(y_m - c[1], x_m - c[0])
+        radius = max(math.hypot(bx - c[0], by - c[1]), math.hypot(x_m - c[0], y_m - c[1]))
+        turn = math.remainder(a1 - a0, 2 * math.pi)
+        steps = math.ceil(abs(turn) / math.radians(45.0))
+        for k in range(1, steps):
+            a = a0 + turn * k / steps
+            self.robot.drive(c[0] + radius * math.cos(a), c[1] + radius * math.sin(a), a + math.pi)
+        self.robot.drive(x_m, y_m, yaw_rad)
 
     def _set_down_turned(self, outcome: ObjectOutcome, plan) -> np.ndarray:
         """Turn the held object base-face-down where the hand is (beside the base, clear of

@@ -13,6 +13,10 @@ Method (a top grasp, which the Fetch reaches for everything in the tidy-up set):
    off it), with the approach axis pointing down.
 4. It is refused, with the reason, when the width plus clearance exceeds the opening.
 
+Posture adjustments: :func:`plan_adjustment` (a grasp across a lying object, turned base face
+down: the paper's Fig. 6) and, for an object too wide for that, :func:`plan_tip` (a push over
+its base face's edge with the closed fingers).
+
 The gripper frame: x = approach (pointing down for a top grasp), y = the fingers' closing
 axis, z = x × y. ``yaw_rad`` is the world heading of the closing axis.
 """
@@ -43,6 +47,10 @@ class GraspConfig:
     depth_m: float = 0.020  # TCP below the object's top
     min_tcp_height_m: float = 0.025  # TCP above the support (fingertips off the floor/tray)
     min_points: int = 30
+    # The closed fingers as a pusher: their front faces 13 mm either side of the TCP across
+    # the closing axis, their ends 31 mm beyond it along the approach.
+    finger_half_width_m: float = 0.013
+    finger_tip_m: float = 0.031
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -238,6 +246,111 @@ def plan_adjustment(
         drop_m=drop,
         center_xy=centre,
         lift_m=drop + 0.05,
+    )
+
+
+@dataclass(kw_only=True, frozen=True)
+class Tip:
+    """A non-prehensile posture adjustment for an object too wide to grasp across where it
+    lies (a cracker box on its wide face, 160 mm across for a 140 mm gripper): the closed
+    fingers, pointing down, press on the face away from the base face and push it up and over
+    the base face's bottom edge, which stays on the support as the pivot (the push follows the
+    arc the pressed point takes about that edge), until the object stands on its base face.
+
+    Friction at the fingers is what lifts it: pushed level at its top edge, a box 160 mm long
+    and 60 mm high starts tipping at a push of 1.33 m g but slides at 1.25 m g on the floor
+    (friction 1.5 against 1.0); the fingers moving up along the face add a lift that makes it
+    tip (a kinematic finger on this arc stood the cracker box up in a bare physics check)."""
+
+    pivot_m: np.ndarray  # the base face's bottom edge, at its middle, on the support
+    push_xy: np.ndarray  # horizontal unit vector: the push (the base face's outward normal)
+    length_m: float  # along the push: the side that ends up vertical
+    height_m: float  # as it lies
+    yaw_rad: float  # closing axis heading (across the push: the fingers' fronts push)
+    contact_height_m: float
+    # How far inside the face the pushed point is aimed, reached over the first ramp_deg:
+    # the arm's drives press with what that costs them, and the fingers' friction with the
+    # press is what lifts (aimed 6 mm in, the fingers slid up the face of a box that stayed
+    # down in one push of four).
+    inset_m: float = 0.015
+    ramp_deg: float = 10.0
+    end_deg: float = 88.0  # the turn at which the push stops (90: standing)
+
+    def contact_m(self, theta_rad: float, inset_m: float | None = None) -> np.ndarray:
+        """The point of the face ``inset_m`` inside it (default: the push's), with the
+        object turned ``theta_rad`` about the pivot; a negative inset lies out of the face."""
+        x = -self.length_m + (self.inset_m if inset_m is None else inset_m)
+        z = self.contact_height_m
+        c, s = math.cos(theta_rad), math.sin(theta_rad)
+        u, w = x * c + z * s, -x * s + z * c
+        return self.pivot_m + np.array([*(u * self.push_xy), w])
+
+    def tcp_m(self, contact_m: np.ndarray, config: GraspConfig) -> np.ndarray:
+        """The TCP that puts the fingers' front bottom edge on ``contact_m``."""
+        return contact_m + np.array(
+            [*(-config.finger_half_width_m * self.push_xy), config.finger_tip_m]
+        )
+
+    def arc(self, config: GraspConfig, step_deg: float = 4.0) -> list[np.ndarray]:
+        """TCP poses (4x4) of the push, from the fingers touching the face of the object
+        lying to ``end_deg``."""
+        n = max(2, math.ceil(self.end_deg / step_deg))
+        return [
+            top_down_pose(
+                self.tcp_m(
+                    self.contact_m(math.radians(a), self.inset_m * min(1.0, a / self.ramp_deg)),
+                    config,
+                ),
+                self.yaw_rad,
+            )
+            for a in np.linspace(0.0, self.end_deg, n + 1)[1:]
+        ]
+
+    def away_xyz(self, distance_m: float) -> np.ndarray:
+        """Out of the face the push ended on, along its normal, by ``distance_m``."""
+        t = math.radians(self.end_deg)
+        normal = np.array([*(-math.cos(t) * self.push_xy), math.sin(t)])
+        return self.contact_m(t) + distance_m * normal
+
+    @property
+    def standing_xy(self) -> np.ndarray:
+        """Where the object's footprint centre should be once it stands on its base face."""
+        return self.pivot_m[:2] - 0.5 * self.height_m * self.push_xy
+
+
+def plan_tip(
+    points_world: np.ndarray,
+    support: Plane,
+    base_normal: np.ndarray,
+    config: GraspConfig | None = None,
+    contact_height_m: float = 0.025,
+) -> Tip | None:
+    """A :class:`Tip` for an object lying with its base face sideways that the fingers cannot
+    close across (perpendicular to the base face's normal), lower than it is long along that
+    normal; None when a grasp across it fits (:func:`plan_adjustment`) or it is not lying."""
+    cfg = config or GraspConfig()
+    pts = np.asarray(points_world, float)
+    n = np.asarray(base_normal, float)
+    if len(pts) < cfg.min_points or np.linalg.norm(n[:2]) < 0.7 * np.linalg.norm(n):
+        return None
+    n_xy = n[:2] / np.linalg.norm(n[:2])
+    perp = np.array([-n_xy[1], n_xy[0]])
+    along, across = pts[:, :2] @ n_xy, pts[:, :2] @ perp
+    lo, hi = float(np.percentile(along, 1)), float(np.percentile(along, 99))
+    a_lo, a_hi = float(np.percentile(across, 2)), float(np.percentile(across, 98))
+    height = float(np.percentile(support.height_m(pts), 98))
+    length = hi - lo
+    if (a_hi - a_lo) + cfg.clearance_m <= cfg.max_opening_m or height >= 0.8 * length:
+        return None
+    xy = hi * n_xy + 0.5 * (a_lo + a_hi) * perp
+    z = float((-support.offset_m - support.normal[:2] @ xy) / support.normal[2])
+    return Tip(
+        pivot_m=np.array([xy[0], xy[1], z]),
+        push_xy=n_xy,
+        length_m=length,
+        height_m=height,
+        yaw_rad=wrap_half_turn(math.atan2(perp[1], perp[0])),
+        contact_height_m=min(contact_height_m, 0.5 * height),
     )
 
 

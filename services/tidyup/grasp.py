@@ -183,6 +183,41 @@ def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
     return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
 
 
+def _is_sideways(n: np.ndarray) -> bool:
+    return bool(np.linalg.norm(n[:2]) >= 0.7 * np.linalg.norm(n))
+
+
+@dataclass(frozen=True)
+class _Lying:
+    """A lying object's points along its base face's (horizontal) normal and across it, and
+    their robust extents: 1st-99th percentile along, 2nd-98th across."""
+
+    n_xy: np.ndarray
+    perp: np.ndarray
+    along: np.ndarray
+    across: np.ndarray
+    lo: float
+    hi: float
+    a_lo: float
+    a_hi: float
+
+    @classmethod
+    def of(cls, pts: np.ndarray, n: np.ndarray) -> _Lying:
+        n_xy = n[:2] / np.linalg.norm(n[:2])
+        perp = np.array([-n_xy[1], n_xy[0]])
+        along, across = pts[:, :2] @ n_xy, pts[:, :2] @ perp
+        return cls(
+            n_xy=n_xy,
+            perp=perp,
+            along=along,
+            across=across,
+            lo=float(np.percentile(along, 1)),
+            hi=float(np.percentile(along, 99)),
+            a_lo=float(np.percentile(across, 2)),
+            a_hi=float(np.percentile(across, 98)),
+        )
+
+
 def plan_adjustment(
     points_world: np.ndarray,
     support: Plane,
@@ -194,13 +229,11 @@ def plan_adjustment(
     cfg = config or GraspConfig()
     pts = np.asarray(points_world, float)
     n = np.asarray(base_normal, float)
-    if np.linalg.norm(n[:2]) < 0.7 * np.linalg.norm(n):
+    if not _is_sideways(n):
         raise GraspError("the base face already points up or down: turn about z is not needed")
-    n_xy = n[:2] / np.linalg.norm(n[:2])
-    perp = np.array([-n_xy[1], n_xy[0]])
-    along, across = pts[:, :2] @ n_xy, pts[:, :2] @ perp
-    lo, hi = float(np.percentile(along, 1)), float(np.percentile(along, 99))
-    a_lo, a_hi = float(np.percentile(across, 2)), float(np.percentile(across, 98))
+    ly = _Lying.of(pts, n)
+    n_xy, perp, along, across = ly.n_xy, ly.perp, ly.along, ly.across
+    lo, hi, a_lo, a_hi = ly.lo, ly.hi, ly.a_lo, ly.a_hi
     width = a_hi - a_lo
     if width + cfg.clearance_m > cfg.max_opening_m:
         raise GraspError(f"object is {width * 1000:.0f} mm across: wider than the gripper opens")
@@ -331,25 +364,22 @@ def plan_tip(
     cfg = config or GraspConfig()
     pts = np.asarray(points_world, float)
     n = np.asarray(base_normal, float)
-    if len(pts) < cfg.min_points or np.linalg.norm(n[:2]) < 0.7 * np.linalg.norm(n):
+    if len(pts) < cfg.min_points or not _is_sideways(n):
         return None
-    n_xy = n[:2] / np.linalg.norm(n[:2])
-    perp = np.array([-n_xy[1], n_xy[0]])
-    along, across = pts[:, :2] @ n_xy, pts[:, :2] @ perp
-    lo, hi = float(np.percentile(along, 1)), float(np.percentile(along, 99))
-    a_lo, a_hi = float(np.percentile(across, 2)), float(np.percentile(across, 98))
+    ly = _Lying.of(pts, n)
     height = float(np.percentile(support.height_m(pts), 98))
-    length = hi - lo
-    if (a_hi - a_lo) + cfg.clearance_m <= cfg.max_opening_m or height >= 0.8 * length:
+    length = ly.hi - ly.lo
+    if (ly.a_hi - ly.a_lo) + cfg.clearance_m <= cfg.max_opening_m or height >= 0.8 * length:
         return None
-    xy = hi * n_xy + 0.5 * (a_lo + a_hi) * perp
+    n_xy = ly.n_xy
+    xy = ly.hi * n_xy + 0.5 * (ly.a_lo + ly.a_hi) * ly.perp
     z = float((-support.offset_m - support.normal[:2] @ xy) / support.normal[2])
     return Tip(
         pivot_m=np.array([xy[0], xy[1], z]),
         push_xy=n_xy,
         length_m=length,
         height_m=height,
-        yaw_rad=wrap_half_turn(math.atan2(perp[1], perp[0])),
+        yaw_rad=wrap_half_turn(math.atan2(ly.perp[1], ly.perp[0])),
         contact_height_m=min(contact_height_m, 0.5 * height),
     )
 

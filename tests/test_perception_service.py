@@ -51,6 +51,14 @@ def test_objects_and_tray_from_bus_frames(running) -> None:
             assert obj.top_mask.numpy().sum() > 1000  # > 10 cm² at 1 mm/px
             assert obj.points_world.shape[1] == 3
         assert reply.support_normal[2] > 0.99  # the floor
+        # The picture the masks were cut from comes with them (CLIP's input): each object's
+        # image mask covers pixels of its colour, not the grey floor.
+        rgb = reply.rgb.numpy()
+        for obj in reply.objects:
+            mask = obj.image_mask.numpy()
+            assert mask.shape == rgb.shape[:2] and rgb.dtype == np.uint8
+            px = rgb[mask].astype(int)
+            assert np.median(px.max(axis=1) - px.min(axis=1)) > 40  # saturated, not grey
         return
     reply = call(session, keys.perception("tray"), TrayRequest(), TrayReply, timeout_s=120)
     truth = true_tray(host.world, "tray").corners_m()

@@ -36,6 +36,7 @@ class ObjectsReply(Message):
     support_offset_m: float
     objects: list[PerceivedObject]
     mm_per_px: float
+    rgb: NDArray | None = None  # uint8 [H, W, 3]: the picture the image masks were cut from
 
 
 @register

@@ -96,6 +96,7 @@ class PerceptionService(Service):
             support_offset_m=float(det.support.offset_m),
             objects=objects,
             mm_per_px=req.mm_per_px,
+            rgb=NDArray.of(frame.rgb),
         )
 
     def tray(self, req: TrayRequest) -> TrayReply:

@@ -37,7 +37,7 @@ from services.arm.messages import ArmReply
 from services.bus.codec import NDArray
 from services.packing.algorithm import fit_tray_transform, tray_to_world
 from services.packing.messages import PackRequest
-from services.perception.messages import PerceivedObject, TrayReply
+from services.perception.messages import ObjectsReply, PerceivedObject, TrayReply
 from services.perception.pointcloud import Plane
 from services.posture.geometric import GeometricVerifier, identify
 from services.posture.messages import BaseFaceRequest, PostureRequest
@@ -204,6 +204,7 @@ class TidyupRun:
         self._before_free: np.ndarray | None = None  # the tray mask before this placement
         self._last_tray: TrayReply | None = None  # the latest tray view
         self._held_grasp: TopGrasp | None = None  # the grasp of the object being placed
+        self._seen: ObjectsReply | None = None  # perception's last reply
         self._planned_footprint: np.ndarray | None = None  # tray mask cells of the last plan
         self._held_tcp_height: float | None = None
         self._left_at: list[np.ndarray] = []  # table spots where an object was left standing
@@ -351,7 +352,7 @@ class TidyupRun:
         self.robot.drive(*self.site.overview_pose)
         cx, cy = self.site.search_center_xy_m
         self.robot.look_at([cx, cy, 0.0])
-        reply = self.robot.objects(self.config.mm_per_px)
+        reply = self._objects(self.config.mm_per_px)
         base = np.array(self.site.overview_pose[:2])
         candidates = [
             o
@@ -369,6 +370,12 @@ class TidyupRun:
             return None
         return np.array(nearest(candidates, base).centroid_m[:2])
 
+    def _objects(self, mm_per_px: float, roi=None) -> ObjectsReply:
+        """Perception's objects in the head camera's view (kept: the posture check shows
+        CLIP the picture an object's mask was cut from)."""
+        self._seen = self.robot.objects(mm_per_px, roi=roi)
+        return self._seen
+
     def _view(self, name: str) -> None:
         if self.config.record_views:
             self.images(name, self.robot.snapshot())
@@ -384,7 +391,7 @@ class TidyupRun:
         x, y = target_xy
         self.robot.drive(x - self.config.reach_m, y, 0.0)
         self.robot.look_at([x, y, 0.05])
-        reply = self.robot.objects(self.config.mm_per_px)
+        reply = self._objects(self.config.mm_per_px)
         if not reply.objects:
             raise StepFailed("nothing seen at the object's place")
         obj = nearest(reply.objects, target_xy)
@@ -406,9 +413,13 @@ class TidyupRun:
 
     def verify(self, outcome: ObjectOutcome, obj: PerceivedObject, support: Plane) -> bool:
         """The posture service's verdict on the object as just seen: its cloud for the
-        geometric verifier, and for CLIP the head camera's picture (the robot has not moved
-        since the look that found the object) with the object's mask in it."""
-        rgb = self.robot.snapshot()
+        geometric verifier, and for CLIP the picture its mask was cut from (perception's
+        reply carries it) with the mask."""
+        seen = self._seen
+        if seen is not None and seen.rgb is not None and any(o is obj for o in seen.objects):
+            rgb = seen.rgb.numpy()
+        else:  # (not from the last look: a picture now; the robot has not moved since)
+            rgb = self.robot.snapshot()
         mask = obj.image_mask.numpy()
         frame = rgb.shape[:2] == mask.shape  # (another resolution: the cloud alone)
         reply = self.robot.posture(
@@ -479,7 +490,7 @@ class TidyupRun:
         centre = 0.5 * (stood.min(axis=0) + stood.max(axis=0))
         reach = float(np.linalg.norm(stood - centre, axis=1).max()) + 0.05
         self.robot.look_at([centre[0], centre[1], self.site.tray_top_z_m])
-        reply = self.robot.objects(cfg.mm_per_px, roi=(float(centre[0]), float(centre[1]), reach))
+        reply = self._objects(cfg.mm_per_px, roi=(float(centre[0]), float(centre[1]), reach))
         support = Plane(normal=np.array(reply.support_normal), offset_m=reply.support_offset_m)
         table_h = float(support.height_m(np.array([centre[0], centre[1], 0.0])))
         if abs(table_h + self.site.tray_top_z_m) > 0.03:  # the plane passes ~table_z above 0
@@ -534,20 +545,29 @@ class TidyupRun:
         )
         torso = cfg.approach_torso_m
         self.robot.gripper(0.0)
+        # Over a spot 4 cm behind the face, then one motion: down there, to the face, the
+        # arc; solved from the arc's end back (one arm configuration all along; as three
+        # motions, the 4 cm to the face once had no IK solution without a 2.4 rad jump). The
+        # fingers are alike turned half a turn: that is the other configuration to try.
         start = tip.tcp_m(tip.contact_m(0.0, inset_m=-0.04), g)
-        r = self.robot.move_tcp(
-            top_down_pose(start + [0, 0, 0.12], tip.yaw_rad), duration_s=3.0, torso_m=torso
-        )
-        if not r.ok and not (0 < r.position_error_m < 0.03):
-            raise StepFailed(f"push: over the object: {r.reason}")
         touch = tip.tcp_m(tip.contact_m(0.0, inset_m=0.0), g)
-        for xyz, what in ((start, "down behind it"), (touch, "to it")):
-            r = self._straight(xyz, tip.yaw_rad, duration_s=1.5, torso_m=torso)
-            if not r.ok and not r.reason.startswith("stopped"):
-                raise StepFailed(f"push: {what}: {r.reason}")
-        r = self._path(tip.arc(g), duration_s=4.0, torso_m=torso, fallback=[])
-        if not r.ok and not r.reason.startswith("stopped"):
-            raise StepFailed(f"push: the arc: {r.reason}")
+        last = ""
+        for yaw in (tip.yaw_rad, tip.yaw_rad + math.pi):
+            hover = start + [0, 0, 0.12]
+            r = self.robot.move_tcp(top_down_pose(hover, yaw), duration_s=3.0, torso_m=torso)
+            if not r.ok and not (0 < r.position_error_m < 0.03):
+                last = f"over the object: {r.reason}"
+                continue
+            down = [hover + f * (start - hover) for f in (0.25, 0.5, 0.75, 1.0)]
+            poses = [top_down_pose(p, yaw) for p in (*down, 0.5 * (start + touch), touch)]
+            r = self.robot.move_path(
+                [*poses, *tip.arc(g, yaw)], duration_s=6.0, torso_m=torso, branch_from_end=True
+            )
+            if r.ok or r.reason.startswith("stopped"):
+                break
+            last = r.reason
+        else:
+            raise StepFailed(f"push: {last}")
         # Away from the face the push ended on (on top of the object, standing), then up.
         pose, _ = self._hand()
         away = tip.tcp_m(tip.away_xyz(0.04), g)
@@ -558,7 +578,7 @@ class TidyupRun:
         cx, cy = tip.standing_xy
         self._drive_around(tip.standing_xy, cx - cfg.reach_m, cy, 0.0)
         self.robot.look_at([cx, cy, 0.05])
-        reply = self.robot.objects(cfg.mm_per_px, roi=(float(cx), float(cy), 0.2))
+        reply = self._objects(cfg.mm_per_px, roi=(float(cx), float(cy), 0.2))
         again = nearest(reply.objects, (cx, cy)) if reply.objects else None
         if again is None or distance_xy(again, (cx, cy)) > 0.12:
             self._view(f"obj{outcome.index}_view_adjusted")
@@ -735,7 +755,7 @@ class TidyupRun:
                 cx, cy, cz = obj.centroid_m
                 self._stow_for_driving()  # the lifted hand hung between the camera and it
                 self.robot.look_at([cx, cy, cz])
-                reply = self.robot.objects(cfg.mm_per_px, roi=(cx, cy, 0.15))
+                reply = self._objects(cfg.mm_per_px, roi=(cx, cy, 0.15))
                 if not reply.objects:
                     raise StepFailed(f"object lost after a failed grasp ({last})")
                 obj = nearest(reply.objects, (cx, cy))
@@ -1344,7 +1364,7 @@ class TidyupRun:
         """A top grasp of the object on the tray nearest ``near_xy`` in a fresh view: its
         points more than 2 cm above the tray floor (the rim stays out); refused when its top
         is not where the placed object's was (it no longer stands as it was placed)."""
-        reply = self.robot.objects(self.config.mm_per_px, roi=(near_xy[0], near_xy[1], 0.08))
+        reply = self._objects(self.config.mm_per_px, roi=(near_xy[0], near_xy[1], 0.08))
         if not reply.objects:
             raise StepFailed("the placed object is not seen again")
         pts = nearest(reply.objects, near_xy).points_world.numpy().astype(float)

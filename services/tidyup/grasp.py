@@ -324,9 +324,12 @@ class Tip:
             [*(-config.finger_half_width_m * self.push_xy), config.finger_tip_m]
         )
 
-    def arc(self, config: GraspConfig, step_deg: float = 4.0) -> list[np.ndarray]:
+    def arc(
+        self, config: GraspConfig, yaw_rad: float | None = None, step_deg: float = 4.0
+    ) -> list[np.ndarray]:
         """TCP poses (4x4) of the push, from the fingers touching the face of the object
-        lying to ``end_deg``."""
+        lying to ``end_deg``; the closing axis at ``yaw_rad`` (default the plan's, across the
+        push: turned half a turn, the same for the fingers)."""
         n = max(2, math.ceil(self.end_deg / step_deg))
         return [
             top_down_pose(
@@ -334,7 +337,7 @@ class Tip:
                     self.contact_m(math.radians(a), self.inset_m * min(1.0, a / self.ramp_deg)),
                     config,
                 ),
-                self.yaw_rad,
+                self.yaw_rad if yaw_rad is None else yaw_rad,
             )
             for a in np.linspace(0.0, self.end_deg, n + 1)[1:]
         ]

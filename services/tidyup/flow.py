@@ -204,6 +204,7 @@ class TidyupRun:
         self._before_free: np.ndarray | None = None  # the tray mask before this placement
         self._last_tray: TrayReply | None = None  # the latest tray view
         self._held_grasp: TopGrasp | None = None  # the grasp of the object being placed
+        self._regrasped = False  # a re-place picked the object up
         self._seen: ObjectsReply | None = None  # perception's last reply
         self._planned_footprint: np.ndarray | None = None  # tray mask cells of the last plan
         self._held_tcp_height: float | None = None
@@ -334,7 +335,11 @@ class TidyupRun:
         try:
             self._timed(outcome, Step.REPLACE, self.replace, outcome, grasp, seen)
         except StepFailed as exc:
-            if self.robot.gripper(0.0, duration_s=0.3).holding:  # picked, not put back
+            # Picked, not put back: set aside. Not picked (the way down to it stopped), the
+            # fingers are not closed to find out: they would take it from where it stands
+            # (closed there on a can placed 33 mm off, they carried it off the tray and
+            # knocked three objects over on the way).
+            if self._regrasped and self.robot.gripper(0.0, duration_s=0.3).holding:
                 outcome.placed = False
                 outcome.skipped_reason = f"re-place: {exc.reason}"
                 self._set_aside()
@@ -568,9 +573,10 @@ class TidyupRun:
             last = r.reason
         else:
             raise StepFailed(f"push: {last}")
-        # Away from the face the push ended on (on top of the object, standing), then up.
+        # Away from the face the push ended on (on top of the object, standing), then up;
+        # stopped on the way (against the object), straight up from there.
         pose, _ = self._hand()
-        away = tip.tcp_m(tip.away_xyz(0.04), g)
+        away = tip.tcp_m(tip.away_xyz(0.04), g) if r.ok else pose[:3, 3]
         self._translate(pose, away, 1.0, torso)
         self._translate(pose, away + [0, 0, 0.12], 1.0, torso)
         # Back where a pick is made from (reach_m behind it, facing +x), looking at it.
@@ -1309,6 +1315,7 @@ class TidyupRun:
             f"moving it {np.hypot(*back) * 1000:.0f} mm back to the plan",
         )
         near = (at.x_m, at.y_m)
+        self._regrasped = False
         # The base drives closer for a far spot before the grasp: the object is near its plan.
         self._base_forward(self._closer_for(np.array(near) + back))
         try:
@@ -1340,10 +1347,12 @@ class TidyupRun:
             )
             if r.ok:
                 r = self._straight(g.position_m, g.yaw_rad, duration_s=down, torso_m=torso)
-            if not r.ok:
+            if not r.ok:  # (back up as it is, the fingers open, the object where it stands)
+                self._straight(above, g.yaw_rad, duration_s=down, torso_m=torso)
                 raise StepFailed(f"down to the object: {r.reason}")
             closed = self.robot.gripper(0.0)
             if closed.holding:
+                self._regrasped = True
                 break
             # Open, up, and look again: a finger may have pushed it on the way down.
             last = f"the fingers closed empty ({closed.opening_m * 1000:.0f} mm)"

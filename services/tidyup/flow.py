@@ -494,22 +494,36 @@ class TidyupRun:
         )[:, :2]
         centre = 0.5 * (stood.min(axis=0) + stood.max(axis=0))
         reach = float(np.linalg.norm(stood - centre, axis=1).max()) + 0.05
-        self.robot.look_at([centre[0], centre[1], self.site.tray_top_z_m])
-        reply = self._objects(cfg.mm_per_px, roi=(float(centre[0]), float(centre[1]), reach))
-        support = Plane(normal=np.array(reply.support_normal), offset_m=reply.support_offset_m)
+        again, support = self._look_again(
+            outcome,
+            [centre[0], centre[1], self.site.tray_top_z_m],
+            reach,
+            within_m=0.08,
+            missing="the object is not where it was set down",
+        )
         table_h = float(support.height_m(np.array([centre[0], centre[1], 0.0])))
         if abs(table_h + self.site.tray_top_z_m) > 0.03:  # the plane passes ~table_z above 0
             raise StepFailed(f"the table was not found as the support (plane {table_h:.2f} m)")
-        if (
-            not reply.objects
-            or distance_xy(again := nearest(reply.objects, centre), centre) >= 0.08
-        ):
-            self._view(f"obj{outcome.index}_view_adjusted")  # (what it saw, for the record)
-            raise StepFailed("the object is not where it was set down")
-        self.images(f"obj{outcome.index}_mask_adjusted", again.top_mask.numpy())
-        self._view(f"obj{outcome.index}_view_adjusted")
         if not self.verify(outcome, again, support):
             raise StepFailed("still not in its default posture after the adjustment")
+        return again, support
+
+    def _look_again(
+        self, outcome: ObjectOutcome, at_xyz, reach_m: float, *, within_m: float, missing: str
+    ) -> tuple[PerceivedObject, Plane]:
+        """After an adjustment: look at ``at_xyz``, perceive within ``reach_m`` of it, and
+        return the object seen nearest (within ``within_m``, else ``missing`` is the failure)
+        with its support; its mask and the view go into the record."""
+        x, y = float(at_xyz[0]), float(at_xyz[1])
+        self.robot.look_at(at_xyz)
+        reply = self._objects(self.config.mm_per_px, roi=(x, y, float(reach_m)))
+        again = nearest(reply.objects, (x, y)) if reply.objects else None
+        if again is None or distance_xy(again, (x, y)) >= within_m:
+            self._view(f"obj{outcome.index}_view_adjusted")  # (what it saw, for the record)
+            raise StepFailed(missing)
+        self.images(f"obj{outcome.index}_mask_adjusted", again.top_mask.numpy())
+        self._view(f"obj{outcome.index}_view_adjusted")
+        support = Plane(normal=np.array(reply.support_normal), offset_m=reply.support_offset_m)
         return again, support
 
     def _base_normal(self, outcome: ObjectOutcome, obj: PerceivedObject) -> np.ndarray:
@@ -583,15 +597,13 @@ class TidyupRun:
         self._stow_for_driving()
         cx, cy = tip.standing_xy
         self._drive_around(tip.standing_xy, cx - cfg.reach_m, cy, 0.0)
-        self.robot.look_at([cx, cy, 0.05])
-        reply = self._objects(cfg.mm_per_px, roi=(float(cx), float(cy), 0.2))
-        again = nearest(reply.objects, (cx, cy)) if reply.objects else None
-        if again is None or distance_xy(again, (cx, cy)) > 0.12:
-            self._view(f"obj{outcome.index}_view_adjusted")
-            raise StepFailed("pushed over: the object is not where it should stand")
-        support = Plane(normal=np.array(reply.support_normal), offset_m=reply.support_offset_m)
-        self.images(f"obj{outcome.index}_mask_adjusted", again.top_mask.numpy())
-        self._view(f"obj{outcome.index}_view_adjusted")
+        again, support = self._look_again(
+            outcome,
+            [cx, cy, 0.05],
+            0.2,
+            within_m=0.12,
+            missing="pushed over: the object is not where it should stand",
+        )
         standing = self.verify(outcome, again, support)
         return again, support, standing
 

@@ -304,7 +304,7 @@ class Tip:
     # How far inside the face the pushed point is aimed, reached over the first ramp_deg:
     # the arm's drives press with what that costs them, and the fingers' friction with the
     # press is what lifts (aimed 6 mm in, the fingers slid up the face of a box that stayed
-    # down in one push of four).
+    # down in 2 of 7 pushes).
     inset_m: float = 0.015
     ramp_deg: float = 10.0
     end_deg: float = 88.0  # the turn at which the push stops (90: standing)

@@ -153,7 +153,9 @@ class RobotClient:
             time.sleep(0.05)
         raise StepFailed(f"base stopped at ({x:.2f}, {y:.2f}), goal ({x_m:.2f}, {y_m:.2f})")
 
-    def set_joints(self, targets: dict[str, float], duration_s: float, timeout_s=60.0) -> None:
+    def set_joints(
+        self, targets: dict[str, float], duration_s: float, timeout_s=60.0, wait: bool = True
+    ) -> None:
         cid = next_command_id()
         msg = JointTargets(
             names=list(targets),
@@ -162,7 +164,8 @@ class RobotClient:
             command_id=cid,
         )
         self._put(keys.joint_targets(self.robot), msg)
-        self._wait_done(cid, timeout_s, f"joint move of {', '.join(targets)}")
+        if wait:
+            self._wait_done(cid, timeout_s, f"joint move of {', '.join(targets)}")
 
     def head_angles_for(self, target_m: np.ndarray, q: dict[str, float]) -> dict[str, float]:
         """Pan and tilt that put ``target_m`` on the head camera's optical axis (URDF FK)."""
@@ -177,11 +180,17 @@ class RobotClient:
             q[tilt] += math.asin(np.clip(forward[2], -1, 1)) - math.asin(np.clip(to[2], -1, 1))
         return {pan: q[pan], tilt: q[tilt]}
 
-    def look_at(self, target_m, duration_s: float = 0.6) -> None:
-        self.set_joints(
-            self.head_angles_for(np.asarray(target_m, float), self.joints()), duration_s
-        )
-        time.sleep(0.05)
+    def look_at(self, target_m, duration_s: float = 0.6, wait: bool = True) -> None:
+        """Point the head camera at ``target_m``; no move where it points there already
+        (within 0.01 rad). ``wait=False``: start the move and return (the sim host runs it on
+        the head's joints beside an arm motion)."""
+        q = self.joints()
+        angles = self.head_angles_for(np.asarray(target_m, float), q)
+        if max(abs(v - q[n]) for n, v in angles.items()) < 0.01:
+            return
+        self.set_joints(angles, duration_s, wait=wait)
+        if wait:
+            time.sleep(0.05)
 
     # --- arm -----------------------------------------------------------------------------
     def move_tcp(

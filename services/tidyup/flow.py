@@ -67,6 +67,14 @@ SPOT_CLEARANCE_M = 0.15
 SET_DOWN_TORSO_M = 0.15  # where the carry torso does not reach the table with the hand level
 
 
+def _line(start, goal, yaw_rad: float, step_m: float = 0.03) -> list[np.ndarray]:
+    """Poses pointing down (yaw ``yaw_rad``) along the straight line from ``start`` (not
+    included) to ``goal``, at most ``step_m`` apart."""
+    a, b = np.asarray(start, float), np.asarray(goal, float)
+    n = max(2, math.ceil(np.linalg.norm(b - a) / step_m))
+    return [top_down_pose(a + f * (b - a), yaw_rad) for f in np.linspace(0.0, 1.0, n + 1)[1:]]
+
+
 def _yaw(tcp: np.ndarray) -> float:
     """The world heading of a TCP pose's closing axis (its y column)."""
     return math.atan2(tcp[1, 1], tcp[0, 1])
@@ -121,6 +129,9 @@ class TidyupConfig:
     carry_clearance_m: float = 0.28
     place_drop_m: float = 0.006  # release this far above the planned contact
     place_speed_m_s: float = 0.12  # mean speed of the hand on the way down to the tray
+    # ... and to the storage table with a turned object (nothing beside it there: it lands at
+    # 5 cm/s, the speed falling as the motion ends 12 mm below contact)
+    set_down_speed_m_s: float = 0.2
     touch_down_tolerance_m: float = 0.02  # blocked lower than this above the plan: let go
     # Blocked higher: the hand met a neighbour (its placement error and this one's close the
     # packer's 5 mm gap): the tray is looked at again and the plan made with this margin, once.
@@ -486,14 +497,7 @@ class TidyupRun:
             self.robot.gripper(cfg.grasp.max_opening_m)
             raise StepFailed(f"adjustment grasp: {why}")
         self.transport(plan.grasp)
-        spot = self._set_down_turned(outcome, plan)
-        # Look where the object should stand: its points seen lying, moved as the hand moved
-        # them, around their centre and as far out as they reach (plus 5 cm).
-        stood = plan.turned_points(
-            points, plan.turned_pose(self.robot.base_pose()[2], at_xy=spot, support_z_m=0.0)
-        )[:, :2]
-        centre = 0.5 * (stood.min(axis=0) + stood.max(axis=0))
-        reach = float(np.linalg.norm(stood - centre, axis=1).max()) + 0.05
+        centre, reach = self._set_down_turned(outcome, plan, points)
         again, support = self._look_again(
             outcome,
             [centre[0], centre[1], self.site.tray_top_z_m],
@@ -591,8 +595,7 @@ class TidyupRun:
         # stopped on the way (against the object), straight up from there.
         pose, _ = self._hand()
         away = tip.tcp_m(tip.away_xyz(0.04), g) if r.ok else pose[:3, 3]
-        self._translate(pose, away, 1.0, torso)
-        self._translate(pose, away + [0, 0, 0.12], 1.0, torso)
+        self._translate(pose, [away, away + [0, 0, 0.12]], 2.0, torso)
         # Back where a pick is made from (reach_m behind it, facing +x), looking at it.
         self._stow_for_driving()
         cx, cy = tip.standing_xy
@@ -622,32 +625,58 @@ class TidyupRun:
             self.robot.drive(c[0] + radius * math.cos(a), c[1] + radius * math.sin(a), a + math.pi)
         self.robot.drive(x_m, y_m, yaw_rad)
 
-    def _set_down_turned(self, outcome: ObjectOutcome, plan) -> np.ndarray:
-        """Turn the held object base-face-down where the hand is (beside the base, clear of
-        the table), carry it over a spot on the table beside the tray, lower it, let go; the
-        hand ends high on the other side of the base, out of the head camera's view of it."""
+    def _stood(self, plan, points: np.ndarray, spot: np.ndarray) -> tuple[np.ndarray, float]:
+        """Where the object set down turned on ``spot`` should stand: its ``points`` seen
+        lying, moved as the hand moved them; their centre (x, y) and how far out they reach
+        from it (plus 5 cm)."""
+        turned = plan.turned_pose(self.robot.base_pose()[2], at_xy=spot, support_z_m=0.0)
+        stood = plan.turned_points(points, turned)[:, :2]
+        centre = 0.5 * (stood.min(axis=0) + stood.max(axis=0))
+        return centre, float(np.linalg.norm(stood - centre, axis=1).max()) + 0.05
+
+    def _set_down_turned(
+        self, outcome: ObjectOutcome, plan, points: np.ndarray
+    ) -> tuple[np.ndarray, float]:
+        """Turn the held object base-face-down on the way from the carry pose to over a spot
+        on the table beside the tray (or in place, clear of the table, then over the spot),
+        lower it, let go; the hand ends high on the other side of the base, out of the head
+        camera's view of it, the head turning on the way to where the object should stand
+        (:meth:`_stood`, returned)."""
         cfg = self.config
         _, _, yaw = self.robot.base_pose()
-        tcp, _ = self._hand()
-        here = tcp[:3, 3]
-        # 1. The turn, in place: the TCP stays put, the object swings down below it.
-        turned = plan.turned_pose(
-            yaw, at_xy=here[:2], support_z_m=here[2] - plan.drop_m - plan.set_down_clearance_m
-        )
-        r = self.robot.move_tcp(turned, duration_s=3.0, torso_m=cfg.carry_torso_m)
-        if not r.ok and not (0 < r.position_error_m < 0.03):
-            # Stopped short in free space (35 mm, touching nothing: seen once) with the object
-            # still held: the next move starts from where the hand is.
-            held = r.reason.startswith("stopped") and self.robot.gripper(0.0, 0.3).holding
-            if not held:
+        table = self.site.tray_top_z_m
+        # 1. The turn as one motion with the way over the first spot, the object's base as
+        # high above the table as when carried over the tray (the turn swings it below the
+        # TCP; the way, from the carry point outside the tray, stays outside it).
+        first = self._table_spot(1.0)
+        over = plan.turned_pose(yaw, at_xy=first, support_z_m=table + cfg.carry_clearance_m)
+        r = self.robot.move_tcp(over, duration_s=3.0, torso_m=cfg.carry_torso_m)
+        turned_over = r.ok or 0 < r.position_error_m < 0.03
+        if not turned_over and r.reason.startswith("stopped"):
+            # Stopped on the way: on from where the hand is (the move over the spot below
+            # turns the object the rest of the way), if the fingers still hold it.
+            if not self.robot.gripper(0.0, 0.3).holding:
                 raise StepFailed(f"turning the object: {r.reason}")
+        elif not turned_over:
+            # No way there as one motion: the turn in place (the TCP stays put, the object
+            # swings down below it, clear of the table), then over the spot as below.
+            here = self._hand()[0][:3, 3]
+            turned = plan.turned_pose(
+                yaw, at_xy=here[:2], support_z_m=here[2] - plan.drop_m - plan.set_down_clearance_m
+            )
+            r = self.robot.move_tcp(turned, duration_s=3.0, torso_m=cfg.carry_torso_m)
+            if not r.ok and not (0 < r.position_error_m < 0.03):
+                # Stopped short in free space (35 mm, touching nothing: seen once) with the
+                # object still held: the next move starts from where the hand is.
+                held = r.reason.startswith("stopped") and self.robot.gripper(0.0, 0.3).holding
+                if not held:
+                    raise StepFailed(f"turning the object: {r.reason}")
         last = ""
         # The left of the tray first: the carry pose is on the left, and a joint-space move
         # from a spot on the right to it swept the object picked there through the robot
         # (trials where it was chosen by the tray's tall objects ended with objects thrown).
         for side in (1.0, -1.0):
             spot = self._table_spot(side)
-            table = self.site.tray_top_z_m
             below = -(plan.set_down_clearance_m + 0.012)
             down = plan.turned_pose(yaw, at_xy=spot, support_z_m=table + below)
             # The carry torso where the arm reaches the table with it (no torso move there and
@@ -659,6 +688,8 @@ class TidyupRun:
             # 2. Over the spot with the object's base as high above the table as when carried
             # over the tray (a lower sweep there knocked a tall object off it), else 8 cm.
             for lift in (cfg.carry_clearance_m, 0.08):
+                if turned_over and side > 0 and lift == cfg.carry_clearance_m:
+                    break  # (there already)
                 above = plan.turned_pose(yaw, at_xy=spot, support_z_m=table + lift)
                 high_torso = cfg.carry_torso_m if lift > 0.08 else torso
                 r = self.robot.move_tcp(above, duration_s=3.0, torso_m=high_torso)
@@ -675,7 +706,7 @@ class TidyupRun:
             heights = np.linspace(lift, below, max(2, math.ceil(lift / 0.03)) + 1)[1:]
             self._path(
                 [plan.turned_pose(yaw, at_xy=spot, support_z_m=table + h) for h in heights],
-                duration_s=max(1.5, lift / cfg.place_speed_m_s),
+                duration_s=max(1.5, lift / cfg.set_down_speed_m_s),
                 torso_m=torso,
                 fallback_s=1.5,
                 branch_from_end=True,
@@ -697,29 +728,33 @@ class TidyupRun:
             # half the time fell back to joint-space swings 12 cm above the object).
             top = table + plan.grasp.length_m
             back = down[:3, 3] - 0.15 * down[:3, 0]
-            self._translate(down, back, 1.5, torso)
             high = max(down[2, 3], top) + 0.12
-            self._translate(down, [back[0], back[1], high], 1.5, torso)
+            self._translate(down, [back, [back[0], back[1], high]], 2.0, torso)
             forward, left = CARRY_OFFSET_M
             aside = [*self._beside_base(forward, -side * left), max(high, self._above_tray_z())]
+            centre, reach = self._stood(plan, points, spot)
+            self.robot.look_at([*centre, table], wait=False)
             self.robot.move_tcp(
-                top_down_pose(aside, _yaw(down)), duration_s=3.0, torso_m=cfg.carry_torso_m
+                top_down_pose(aside, _yaw(down)), duration_s=2.0, torso_m=cfg.carry_torso_m
             )
             self._left_at.append(spot)
             self._event(outcome.index, Step.ADJUST, "info", f"set down turned, side {side:+.0f}")
-            return spot
+            return centre, reach
         raise StepFailed(f"setting the turned object down: {last}")
 
-    def _translate(self, pose: np.ndarray, xyz, duration_s: float, torso_m: float) -> ArmReply:
-        """The TCP from where it is straight to ``xyz``, keeping ``pose``'s orientation."""
-        tcp, _ = self._hand()
-        start, goal = tcp[:3, 3], np.asarray(xyz, float)
-        n = max(2, math.ceil(np.linalg.norm(goal - start) / 0.03))
+    def _translate(self, pose: np.ndarray, points, duration_s: float, torso_m: float) -> ArmReply:
+        """The TCP from where it is in straight lines through ``points`` in turn, as one
+        motion, keeping ``pose``'s orientation."""
+        start = self._hand()[0][:3, 3]
         poses = []
-        for f in np.linspace(0.0, 1.0, n + 1)[1:]:
-            p = pose.copy()
-            p[:3, 3] = start + f * (goal - start)
-            poses.append(p)
+        for xyz in points:
+            goal = np.asarray(xyz, float)
+            n = max(2, math.ceil(np.linalg.norm(goal - start) / 0.03))
+            for f in np.linspace(0.0, 1.0, n + 1)[1:]:
+                p = pose.copy()
+                p[:3, 3] = start + f * (goal - start)
+                poses.append(p)
+            start = goal
         return self._path(poses, duration_s=duration_s, torso_m=torso_m)
 
     def _path(
@@ -808,6 +843,10 @@ class TidyupRun:
         # which both the pre-grasp and the grasp pose have an IK solution (checked here with
         # the same kinematics, before the arm moves).
         torsos = (self.config.approach_torso_m, 0.2, 0.38)
+        at_storage = self._at_storage()
+        if at_storage:  # (the hand comes from the carry pose: at the carry torso, no torso
+            # move down and back up, 1.5 s each)
+            torsos = (self.config.carry_torso_m, *torsos)
         torso = next(
             (
                 t
@@ -821,7 +860,8 @@ class TidyupRun:
         # 25 cm can is in the way of a sweep from the stowed hand), then straight down.
         hover = g.position_m + [0, 0, self.config.pick_hover_m]
         r = None
-        if self._at_storage():
+        down = False  # (at the grasp already)
+        if at_storage:
             # Beside the tray (after an adjustment): up and over in straight lines, above
             # everything on the tray (a joint-space move knocked a standing chips can off it).
             hover[2] = max(hover[2], self._above_tray_z())
@@ -835,27 +875,48 @@ class TidyupRun:
             # configuration (from the other side of the base the way over began with a change
             # of configuration, the one at the grasp had no straight way to the carry pose,
             # and the joint-space move made instead threw 5 of 100 objects).
+            q = self.robot.joints()
             tcp, hand_yaw = self._hand()
+            z = tcp[2, 3] + torso - q[self.robot.model.torso_joint]  # (after the torso move)
             forward, left = CARRY_OFFSET_M
-            via = [*self._beside_base(forward, self._side_of(g.position_m) * left), hover[2]]
-            r = self._straight(
-                [tcp[0, 3], tcp[1, 3], hover[2]],
-                hand_yaw,
-                duration_s=1.5,
-                torso_m=torso,
-                from_free_space=True,
-                fallback_moves=1,
+            via = np.array(
+                [*self._beside_base(forward, self._side_of(g.position_m) * left), hover[2]]
             )
-            if r.ok:  # (one move, keeping the hand pointing down where the arm service finds
-                # a way: the straight line from the other side had no path without a jump,
-                # and finding that out took 10 s)
-                r = self.robot.move_tcp(
-                    top_down_pose(via, g.yaw_rad), duration_s=2.5, torso_m=torso
-                )
-            if r.ok:
+            r = ArmReply(ok=True)
+            # Up (or down) first where the hand or the hover is lower than above the tray: the
+            # way over (the hand's height changing evenly) could pass through what stands
+            # there below that height.
+            clear = self._above_tray_z() - 0.01
+            if abs(z - hover[2]) > 0.01 and min(z, hover[2]) < clear:
                 r = self._straight(
-                    hover, g.yaw_rad, duration_s=3.0, torso_m=torso, from_free_space=True
+                    [tcp[0, 3], tcp[1, 3], hover[2]],
+                    hand_yaw,
+                    duration_s=1.5,
+                    torso_m=torso,
+                    from_free_space=True,
+                    fallback_moves=1,
                 )
+            # To the carry point (one move, keeping the hand pointing down where the arm
+            # service finds a way: the straight line from the other side had no path without a
+            # jump, and finding that out took 10 s), then over and down in straight lines: one
+            # motion, solved from the grasp back where it has no path forward, so that the
+            # configuration that reaches the grasp is kept all along and any change of it is
+            # made on the way to the carry point (as separate motions, the way down from the
+            # carry torso once had a 2.6 rad jump, and a change of configuration at the carry
+            # point took 2.4 s more).
+            poses = [top_down_pose(via, g.yaw_rad)]
+            poses += _line(via, hover, g.yaw_rad) + _line(hover, g.position_m, g.yaw_rad)
+            if r.ok:
+                r = self.robot.move_path(poses, duration_s=5.0, torso_m=torso, branch_from_end=True)
+                down = r.ok
+                if not r.ok and not r.reason.startswith("stopped"):  # (no path: in turn)
+                    r = self.robot.move_tcp(poses[0], duration_s=2.0, torso_m=torso)
+                    if r.ok:
+                        r = self._straight(
+                            hover, g.yaw_rad, duration_s=3.0, torso_m=torso, from_free_space=True
+                        )
+                elif not r.ok:
+                    return False, f"descend: {r.reason}"
         if r is None or not r.ok:  # (the search area: one joint-space move from the stow)
             r = self.robot.move_tcp(g.tcp_to_world(hover), duration_s=3.0, torso_m=torso)
         if not r.ok and "no IK" in r.reason:
@@ -863,9 +924,12 @@ class TidyupRun:
         # Stopped a little short in free space is fine: the way down starts where the hand is.
         if not r.ok and not (0 < r.position_error_m < 0.03):
             return False, f"pre-grasp: {r.reason}"
-        r = self._straight(g.position_m, g.yaw_rad, duration_s=2.0, torso_m=torso, fallback_moves=1)
-        if not r.ok:
-            return False, f"descend: {r.reason}"
+        if not down:
+            r = self._straight(
+                g.position_m, g.yaw_rad, duration_s=2.0, torso_m=torso, fallback_moves=1
+            )
+            if not r.ok:
+                return False, f"descend: {r.reason}"
         closed = self.robot.gripper(0.0)
         if not closed.holding:
             return False, f"fingers closed empty ({closed.opening_m * 1000:.0f} mm)"
@@ -1082,9 +1146,32 @@ class TidyupRun:
     def transport(self, g: TopGrasp) -> None:
         """Lift straight up (small steps keep the arm's configuration: no sweep through the
         other objects), back the base out of the search area, bring the hand to the carry
-        pose, then turn and drive to the storage pose."""
+        pose, then turn and drive to the storage pose. Picked from the storage table, the
+        hand only goes to the carry pose."""
         cfg = self.config
         tcp, hand_yaw = self._hand()
+        if self._at_storage() and not self._left_at:
+            # Picked from the storage table (after adjusting), nothing else standing there:
+            # level from over the spot to the carry point on its side (outside the tray),
+            # then up there, as one motion (straight up first, the arm does not reach the
+            # carry height over the far spot, and the way round took 9 s); up to 4 cm lower
+            # where the arm has no path that high there (a tall object: the configuration
+            # held at the spot meets its limits).
+            forward, left = CARRY_OFFSET_M
+            q = self.robot.joints()
+            start = tcp[:3, 3] + [0, 0, cfg.carry_torso_m - q[self.robot.model.torso_joint]]
+            level = [*self._beside_base(forward, self._side_of(start) * left), start[2]]
+            for dz in (0.0, 0.02, 0.04):
+                up = [*level[:2], max(start[2], self._carry_z(g) - dz)]
+                poses = _line(start, level, hand_yaw) + _line(level, up, hand_yaw)
+                r = self._path(poses, duration_s=3.5, torso_m=cfg.carry_torso_m, fallback=[])
+                if r.ok or r.reason.startswith("stopped"):
+                    break
+            if r.ok or 0 < r.position_error_m < 0.03:
+                if not self.robot.gripper(0.0, duration_s=0.3).holding:
+                    raise StepFailed("the object fell while carrying it")
+                return
+            tcp, hand_yaw = self._hand()
         top = [tcp[0, 3], tcp[1, 3], self._carry_z(g)]
         # When the straight line up has no path without a joint jump (the torso rises first
         # and the hand starts low), two joint-space moves up instead.

@@ -1154,14 +1154,14 @@ class TidyupRun:
             # Picked from the storage table (after adjusting), nothing else standing there:
             # level from over the spot to the carry point on its side (outside the tray),
             # then up there, as one motion (straight up first, the arm does not reach the
-            # carry height over the far spot, and the way round took 9 s); up to 4 cm lower
+            # carry height over the far spot, and the way round took 9 s); up to 6 cm lower
             # where the arm has no path that high there (a tall object: the configuration
             # held at the spot meets its limits).
             forward, left = CARRY_OFFSET_M
             q = self.robot.joints()
             start = tcp[:3, 3] + [0, 0, cfg.carry_torso_m - q[self.robot.model.torso_joint]]
             level = [*self._beside_base(forward, self._side_of(start) * left), start[2]]
-            for dz in (0.0, 0.02, 0.04):
+            for dz in (0.0, 0.02, 0.04, 0.06):
                 up = [*level[:2], max(start[2], self._carry_z(g) - dz)]
                 poses = _line(start, level, hand_yaw) + _line(level, up, hand_yaw)
                 r = self._path(poses, duration_s=3.5, torso_m=cfg.carry_torso_m, fallback=[])

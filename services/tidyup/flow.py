@@ -129,9 +129,6 @@ class TidyupConfig:
     carry_clearance_m: float = 0.28
     place_drop_m: float = 0.006  # release this far above the planned contact
     place_speed_m_s: float = 0.12  # mean speed of the hand on the way down to the tray
-    # ... and to the storage table with a turned object (nothing beside it there: it lands at
-    # 5 cm/s, the speed falling as the motion ends 12 mm below contact)
-    set_down_speed_m_s: float = 0.2
     touch_down_tolerance_m: float = 0.02  # blocked lower than this above the plan: let go
     # Blocked higher: the hand met a neighbour (its placement error and this one's close the
     # packer's 5 mm gap): the tray is looked at again and the plan made with this margin, once.
@@ -650,7 +647,7 @@ class TidyupRun:
         # TCP; the way, from the carry point outside the tray, stays outside it).
         first = self._table_spot(1.0)
         over = plan.turned_pose(yaw, at_xy=first, support_z_m=table + cfg.carry_clearance_m)
-        r = self.robot.move_tcp(over, duration_s=3.0, torso_m=cfg.carry_torso_m)
+        r = self.robot.move_tcp(over, duration_s=3.5, torso_m=cfg.carry_torso_m)
         turned_over = r.ok or 0 < r.position_error_m < 0.03
         if not turned_over and r.reason.startswith("stopped"):
             # Stopped on the way: on from where the hand is (the move over the spot below
@@ -706,7 +703,7 @@ class TidyupRun:
             heights = np.linspace(lift, below, max(2, math.ceil(lift / 0.03)) + 1)[1:]
             self._path(
                 [plan.turned_pose(yaw, at_xy=spot, support_z_m=table + h) for h in heights],
-                duration_s=max(1.5, lift / cfg.set_down_speed_m_s),
+                duration_s=max(1.5, lift / cfg.place_speed_m_s),
                 torso_m=torso,
                 fallback_s=1.5,
                 branch_from_end=True,
@@ -729,7 +726,7 @@ class TidyupRun:
             top = table + plan.grasp.length_m
             back = down[:3, 3] - 0.15 * down[:3, 0]
             high = max(down[2, 3], top) + 0.12
-            self._translate(down, [back, [back[0], back[1], high]], 2.0, torso)
+            self._translate(down, [back, [back[0], back[1], high]], 3.0, torso)
             forward, left = CARRY_OFFSET_M
             aside = [*self._beside_base(forward, -side * left), max(high, self._above_tray_z())]
             centre, reach = self._stood(plan, points, spot)

@@ -634,40 +634,28 @@ class TidyupRun:
     def _set_down_turned(
         self, outcome: ObjectOutcome, plan, points: np.ndarray
     ) -> tuple[np.ndarray, float]:
-        """Turn the held object base-face-down on the way from the carry pose to over a spot
-        on the table beside the tray (or in place, clear of the table, then over the spot),
-        lower it, let go; the hand ends high on the other side of the base, out of the head
-        camera's view of it, the head turning on the way to where the object should stand
-        (:meth:`_stood`, returned)."""
+        """Turn the held object base-face-down where the hand is (beside the base, clear of
+        the table), carry it over a spot on the table beside the tray, lower it, let go; the
+        hand ends high on the other side of the base, out of the head camera's view of it, the
+        head turning on the way to where the object should stand (:meth:`_stood`, returned)."""
         cfg = self.config
         _, _, yaw = self.robot.base_pose()
         table = self.site.tray_top_z_m
-        # 1. The turn as one motion with the way over the first spot, the object's base as
-        # high above the table as when carried over the tray (the turn swings it below the
-        # TCP; the way, from the carry point outside the tray, stays outside it).
-        first = self._table_spot(1.0)
-        over = plan.turned_pose(yaw, at_xy=first, support_z_m=table + cfg.carry_clearance_m)
-        r = self.robot.move_tcp(over, duration_s=3.5, torso_m=cfg.carry_torso_m)
-        turned_over = r.ok or 0 < r.position_error_m < 0.03
-        if not turned_over and r.reason.startswith("stopped"):
-            # Stopped on the way: on from where the hand is (the move over the spot below
-            # turns the object the rest of the way), if the fingers still hold it.
-            if not self.robot.gripper(0.0, 0.3).holding:
+        here = self._hand()[0][:3, 3]
+        # 1. The turn, in place: the TCP stays put, the object swings down below it. (As one
+        # joint-space move with the way over the spot, 3 s less, seeds 3 and 4 lost the object
+        # at the set-down in two runs: the hand stopped 21-23 mm above the table, or the
+        # object ended on the floor.)
+        turned = plan.turned_pose(
+            yaw, at_xy=here[:2], support_z_m=here[2] - plan.drop_m - plan.set_down_clearance_m
+        )
+        r = self.robot.move_tcp(turned, duration_s=3.0, torso_m=cfg.carry_torso_m)
+        if not r.ok and not (0 < r.position_error_m < 0.03):
+            # Stopped short in free space (35 mm, touching nothing: seen once) with the object
+            # still held: the next move starts from where the hand is.
+            held = r.reason.startswith("stopped") and self.robot.gripper(0.0, 0.3).holding
+            if not held:
                 raise StepFailed(f"turning the object: {r.reason}")
-        elif not turned_over:
-            # No way there as one motion: the turn in place (the TCP stays put, the object
-            # swings down below it, clear of the table), then over the spot as below.
-            here = self._hand()[0][:3, 3]
-            turned = plan.turned_pose(
-                yaw, at_xy=here[:2], support_z_m=here[2] - plan.drop_m - plan.set_down_clearance_m
-            )
-            r = self.robot.move_tcp(turned, duration_s=3.0, torso_m=cfg.carry_torso_m)
-            if not r.ok and not (0 < r.position_error_m < 0.03):
-                # Stopped short in free space (35 mm, touching nothing: seen once) with the
-                # object still held: the next move starts from where the hand is.
-                held = r.reason.startswith("stopped") and self.robot.gripper(0.0, 0.3).holding
-                if not held:
-                    raise StepFailed(f"turning the object: {r.reason}")
         last = ""
         # The left of the tray first: the carry pose is on the left, and a joint-space move
         # from a spot on the right to it swept the object picked there through the robot
@@ -685,8 +673,6 @@ class TidyupRun:
             # 2. Over the spot with the object's base as high above the table as when carried
             # over the tray (a lower sweep there knocked a tall object off it), else 8 cm.
             for lift in (cfg.carry_clearance_m, 0.08):
-                if turned_over and side > 0 and lift == cfg.carry_clearance_m:
-                    break  # (there already)
                 above = plan.turned_pose(yaw, at_xy=spot, support_z_m=table + lift)
                 high_torso = cfg.carry_torso_m if lift > 0.08 else torso
                 r = self.robot.move_tcp(above, duration_s=3.0, torso_m=high_torso)

@@ -803,7 +803,7 @@ class TidyupRun:
                 g = plan_top_grasp(obj.points_world.numpy(), support, cfg.grasp)
             except GraspError as exc:
                 raise StepFailed(f"no grasp: {exc}") from None
-            ok, last = self._pick(g)
+            ok, last = self._pick(g, in_turn=attempt > 0)
             self._event(
                 outcome.index,
                 Step.GRASP,
@@ -819,7 +819,11 @@ class TidyupRun:
             self._lift_to(g.position_m, 0.15, None)
         raise StepFailed(f"grasp failed {cfg.grasp_attempts} times: {last}")
 
-    def _pick(self, g: TopGrasp, lift_m: float = 0.12) -> tuple[bool, str]:
+    def _pick(self, g: TopGrasp, lift_m: float = 0.12, in_turn: bool = False) -> tuple[bool, str]:
+        """Pre-grasp, down, close, lift; whether it holds the object, else why not.
+        ``in_turn``: on the storage table, the moves there one by one, from the torso used
+        off it (as one motion, the way over and down met the top of a soup can 53 mm above
+        the grasp in one trial of a 20-seed run, and again on the retry)."""
         self.robot.gripper(g.opening_m)
         above = g.position_m + [0, 0, 0.12]
         # The floor needs the torso down; a table top may need it up: the first torso from
@@ -827,8 +831,8 @@ class TidyupRun:
         # the same kinematics, before the arm moves).
         torsos = (self.config.approach_torso_m, 0.2, 0.38)
         at_storage = self._at_storage()
-        if at_storage:  # (the hand comes from the carry pose: at the carry torso, no torso
-            # move down and back up, 1.5 s each)
+        if at_storage and not in_turn:  # (the hand comes from the carry pose: at the carry
+            # torso, no torso move down and back up, 1.5 s each)
             torsos = (self.config.carry_torso_m, *torsos)
         torso = next(
             (
@@ -889,17 +893,18 @@ class TidyupRun:
             # point took 2.4 s more).
             poses = [top_down_pose(via, g.yaw_rad)]
             poses += _line(via, hover, g.yaw_rad) + _line(hover, g.position_m, g.yaw_rad)
-            if r.ok:
+            if r.ok and not in_turn:
                 r = self.robot.move_path(poses, duration_s=5.0, torso_m=torso, branch_from_end=True)
                 down = r.ok
-                if not r.ok and not r.reason.startswith("stopped"):  # (no path: in turn)
-                    r = self.robot.move_tcp(poses[0], duration_s=2.0, torso_m=torso)
-                    if r.ok:
-                        r = self._straight(
-                            hover, g.yaw_rad, duration_s=3.0, torso_m=torso, from_free_space=True
-                        )
-                elif not r.ok:
+                if not r.ok and r.reason.startswith("stopped"):
                     return False, f"descend: {r.reason}"
+                r = ArmReply(ok=True)  # (no path as one motion: in turn, as below)
+            if r.ok and not down:  # the carry point, over, then down, stopping at each
+                r = self.robot.move_tcp(poses[0], duration_s=2.0, torso_m=torso)
+                if r.ok:
+                    r = self._straight(
+                        hover, g.yaw_rad, duration_s=3.0, torso_m=torso, from_free_space=True
+                    )
         if r is None or not r.ok:  # (the search area: one joint-space move from the stow)
             r = self.robot.move_tcp(g.tcp_to_world(hover), duration_s=3.0, torso_m=torso)
         if not r.ok and "no IK" in r.reason:

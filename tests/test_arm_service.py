@@ -347,3 +347,42 @@ def test_a_continuous_joint_is_solved_the_nearest_turn_from_where_it_is() -> Non
             assert abs(res.q[n] - q_now[n]) <= np.pi + 1e-9, (n, res.q[n], q_now[n])
         other_seed += any(abs(res.q[n] - goal[n]) > 1.0 for n in endless)
     assert other_seed >= 5  # (most solutions came from a seed other than where the arm is)
+
+
+def test_the_straight_way_down_to_a_can_on_the_floor_from_a_wound_up_arm_has_no_jump() -> None:
+    """A case from a demo run: the arm as it was after an adjusted cracker box (its roll
+    joints wound past a turn), the pre-grasp 22 cm above a soup can 0.62 m ahead of the base,
+    then straight down to the grasp. Near the stretched arm's limit the pull toward the rest
+    posture held IK 2.0 mm from the goal (the tolerance is 2 mm), the solution taken from
+    another seed lay 1.31 rad away, and the joint-space move made instead stopped 54 mm above
+    the can (two demo runs of three)."""
+    from services.arm.kinematics import solve_path
+
+    chain = _chain()
+    q = {j.name: 0.0 for j in chain.movable} | {
+        "root_x_axis_joint": 0.42,
+        "root_y_axis_joint": 0.315,
+        "torso_lift_joint": 0.0,
+        "shoulder_pan_joint": 1.409,
+        "shoulder_lift_joint": -1.141,
+        "upperarm_roll_joint": -0.638,
+        "elbow_flex_joint": 1.656,
+        "forearm_roll_joint": -6.008,
+        "wrist_flex_joint": 1.147,
+        "wrist_roll_joint": 8.548,
+    }
+    yaw = -0.1289
+    grasp, hover = np.array([1.0409, 0.316, 0.0754]), np.array([1.0409, 0.316, 0.2954])
+
+    def pose(xyz) -> np.ndarray:  # pointing down, the closing axis at ``yaw``
+        c, s = np.cos(yaw), np.sin(yaw)
+        t = np.eye(4)
+        t[:3, :3] = [[0.0, c, s], [0.0, s, -c], [-1.0, 0.0, 0.0]]
+        t[:3, 3] = xyz
+        return t
+
+    at_hover = solve_path(chain, pose(hover)[None], q, rest=FETCH.ready_pose)
+    assert isinstance(at_hover, list), at_hover
+    down = np.stack([pose(hover + f * (grasp - hover)) for f in np.linspace(0, 1, 9)[1:]])
+    path = solve_path(chain, down, {**q, **at_hover[0]}, rest=FETCH.ready_pose)
+    assert isinstance(path, list), path.reason

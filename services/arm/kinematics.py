@@ -304,6 +304,12 @@ def _dls(chain, target, q_fixed, names, q0, lo, hi, rest_v, cfg: IKConfig) -> IK
     v = q0.copy()
     err = np.zeros(6)
     window_start = math.inf  # the error at the start of this stall window
+    # The pull toward the rest posture, through the damped (not exact) null-space projector,
+    # leaks into the task near a stretched arm and holds the error there (2.0 mm against the
+    # 2 mm tolerance, stalled, where the solution found from another seed lay 1.3 rad away: a
+    # jump 3 cm above a soup can on the floor). Stalled near the goal (within 5 x the
+    # tolerances) with it, the solve goes on without it, once; farther, it gives up as before.
+    rest_weight = cfg.rest_weight
     for it in range(1, cfg.max_iterations + 1):
         q.update(zip(names, v, strict=True))
         tip, jac = chain.jacobian(q, names)
@@ -311,7 +317,13 @@ def _dls(chain, target, q_fixed, names, q0, lo, hi, rest_v, cfg: IKConfig) -> IK
         if it % cfg.stall_window == 1 or cfg.stall_window == 1:
             e = float(np.linalg.norm(err[:3]) + 0.1 * np.linalg.norm(err[3:]))
             if e > cfg.stall_ratio * window_start:
-                break  # stalled
+                near = (
+                    np.linalg.norm(err[:3]) < 5 * cfg.position_tol_m
+                    and np.linalg.norm(err[3:]) < 5 * cfg.rotation_tol_rad
+                )
+                if rest_weight == 0.0 or not near:
+                    break  # stalled
+                rest_weight, e = 0.0, math.inf
             window_start = e
         if (
             np.linalg.norm(err[:3]) < cfg.position_tol_m
@@ -326,7 +338,7 @@ def _dls(chain, target, q_fixed, names, q0, lo, hi, rest_v, cfg: IKConfig) -> IK
             )
         jjt = jac @ jac.T + cfg.damping**2 * np.eye(6)
         j_pinv = jac.T @ np.linalg.solve(jjt, np.eye(6))
-        dq = j_pinv @ err + (np.eye(len(v)) - j_pinv @ jac) @ (cfg.rest_weight * (rest_v - v))
+        dq = j_pinv @ err + (np.eye(len(v)) - j_pinv @ jac) @ (rest_weight * (rest_v - v))
         step = np.max(np.abs(dq))
         if step > cfg.max_step_rad:
             dq *= cfg.max_step_rad / step

@@ -6,6 +6,7 @@ The service sees joint states only; the test reads the can's true pose as the ev
 from __future__ import annotations
 
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from services.arm.service import ArmService
 from services.bus import keys
 from services.bus.codec import NDArray
 from services.bus.config import BusConfig, open_session
+from services.bus.messages import Ack
 from services.bus.rpc import call
 from services.sim.host import SimHost, SimHostConfig
 
@@ -96,6 +98,8 @@ def test_top_down_grasp_lifts_the_can(arm) -> None:
         session, keys.arm_skill("gripper"), GripperCommand(opening_m=0.12), ArmReply, timeout_s=60
     )
     assert opened.opening_m == pytest.approx(0.12, abs=0.005) and not opened.holding
+    open_now = call(session, keys.arm_skill("grip_state"), Ack(), ArmReply, timeout_s=30)
+    assert not open_now.holding  # (open as commanded: nothing held)
     assert move(height + 0.15, 3.0).ok
     reply = move(height - 0.035, 1.5)
     assert reply.ok, reply.reason
@@ -105,6 +109,8 @@ def test_top_down_grasp_lifts_the_can(arm) -> None:
     assert closed.holding and closed.opening_m == pytest.approx(0.066, abs=0.006)
     assert move(height + 0.25, 2.5).ok
     assert can.pose.p[2] > 0.2  # evaluator's view: the can left the floor with the hand
+    held = call(session, keys.arm_skill("grip_state"), Ack(), ArmReply, timeout_s=30)
+    assert held.holding and held.opening_m == pytest.approx(closed.opening_m, abs=0.003)
 
     # The fingers are coupled (the Fetch's one-motor linkage): the can stays centred between
     # them with the closing axis tilted 45 deg one way, then the other (uncoupled fingers, both
@@ -386,3 +392,58 @@ def test_the_straight_way_down_to_a_can_on_the_floor_from_a_wound_up_arm_has_no_
     down = np.stack([pose(hover + f * (grasp - hover)) for f in np.linspace(0, 1, 9)[1:]])
     path = solve_path(chain, down, {**q, **at_hover[0]}, rest=FETCH.ready_pose)
     assert isinstance(path, list), path.reason
+
+
+def test_a_pose_relative_to_the_base_is_reached_while_the_base_drives(arm) -> None:
+    """The hand to a pose given in the base's frame while the base drives 40 cm back: the
+    reply checks it in the base's frame at the end (ok), and the sim's hand stands there
+    relative to the base (as the flow turns a held object during the drive to the tray);
+    the same world pose, not relative, is reported missed by as much as the base drove."""
+    import threading
+
+    from services.bus.codec import encode
+    from services.bus.messages import BaseGoal
+
+    host, session = arm
+    robot = host.world.robot
+    tcp, base = robot.links[FETCH.tcp_link], robot.links["base_link"]
+    start = call(
+        session,
+        keys.arm_skill("move_pose"),
+        PoseGoal(tcp_to_world=_pose([0.5, 0.3, 0.7]), duration_s=2.0, torso_m=0.2),
+        ArmReply,
+        timeout_s=120,
+    )
+    assert start.ok, start.reason
+    goal = _pose([0.45, 0.35, 0.75]).numpy()  # (the base stands at the origin: base frame)
+
+    def drive_while(move: PoseGoal, x_m: float) -> ArmReply:
+        out: dict[str, ArmReply] = {}
+        worker = threading.Thread(
+            target=lambda: out.setdefault(
+                "r", call(session, keys.arm_skill("move_pose"), move, ArmReply, timeout_s=120)
+            )
+        )
+        worker.start()
+        session.put(keys.base_goal(), encode(BaseGoal(x_m=x_m, y_m=0.0, yaw_rad=0.0)))
+        worker.join(120)
+        deadline = time.monotonic() + 30
+        while abs(base.entity_pose.p[0] - x_m) > 0.01 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        return out["r"]
+
+    moved = drive_while(
+        PoseGoal(tcp_to_world=NDArray.of(goal), duration_s=3.0, torso_m=0.2, relative_to_base=True),
+        -0.4,
+    )
+    assert moved.ok, moved.reason
+    in_base = np.linalg.inv(base.entity_pose.to_transformation_matrix()) @ (
+        tcp.entity_pose.to_transformation_matrix()
+    )
+    assert np.linalg.norm(in_base[:3, 3] - goal[:3, 3]) < 0.01, in_base[:3, 3]
+    back = np.eye(4)
+    back[0, 3] = -0.4  # the base now stands 40 cm back: the same pose in the world
+    world = drive_while(
+        PoseGoal(tcp_to_world=NDArray.of(back @ goal), duration_s=3.0, torso_m=0.2), 0.0
+    )
+    assert not world.ok and world.position_error_m > 0.3, world

@@ -12,6 +12,7 @@ class PoseGoal(Message):
     tcp_to_world: NDArray  # float64 [4, 4]
     duration_s: float = 2.0
     torso_m: float | None = None  # fix the torso lift here for the solve (None: keep it)
+    relative_to_base: bool = False  # the pose in the base's frame: see PathGoal
 
     def __post_init__(self) -> None:
         if self.tcp_to_world.shape != (4, 4) or self.tcp_to_world.dtype != "float64":
@@ -33,6 +34,10 @@ class PathGoal(Message):
     # end backwards: the arm may then change configuration on the way to the first pose (for
     # paths that start in free space, e.g. high above a tray).
     branch_from_end: bool = False
+    # The poses given in the base's frame (as it stands when the goal arrives, where they are
+    # solved); reaching them is checked in the base's frame at the end, so the base may drive
+    # meanwhile (the hand then moves with it).
+    relative_to_base: bool = False
 
     def __post_init__(self) -> None:
         shape = tuple(self.tcp_to_world.shape)

@@ -6,7 +6,10 @@ No simulator here: the URDF comes from the robot-model package (mani-skill ships
 from __future__ import annotations
 
 import importlib.resources
+import math
 from dataclasses import dataclass, field
+
+import numpy as np
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -46,6 +49,15 @@ class RobotModel:
         if not path.is_file():
             raise FileNotFoundError(f"robot model not found: {path}")
         return str(path)
+
+    def base_to_world(self, q: dict[str, float]) -> np.ndarray:
+        """The base's pose (4x4) in the world from its planar joints in ``q``."""
+        x, y, yaw = (q.get(n, 0.0) for n in self.base_joints)
+        t = np.eye(4)
+        c, s = math.cos(yaw), math.sin(yaw)
+        t[:2, :2] = [[c, -s], [s, c]]
+        t[:2, 3] = x, y
+        return t
 
     def opening(self, q: dict[str, float]) -> float:
         """Gap between the finger pads (m)."""

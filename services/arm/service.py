@@ -86,6 +86,7 @@ class ArmService(Service):
         self._quit = threading.Event()
         self._moves = 0
         self._failures = 0
+        self._finger_goal_m: float | None = None  # the last gripper command's opening
 
     # --- lifecycle -----------------------------------------------------------------------
     def on_start(self) -> None:
@@ -94,6 +95,7 @@ class ArmService(Service):
             self.serve_queued(keys.arm_skill("move_pose", self.robot), PoseGoal, self.move_pose),
             self.serve_queued(keys.arm_skill("move_path", self.robot), PathGoal, self.move_path),
             self.serve_queued(keys.arm_skill("gripper", self.robot), GripperCommand, self.gripper),
+            self.serve_queued(keys.arm_skill("grip_state", self.robot), Ack, self.grip_state),
             self.serve_queued(keys.arm_skill("stop", self.robot), Ack, self.stop_arm),
         ]
         self._worker = threading.Thread(target=self._work, name="arm-worker", daemon=True)
@@ -219,14 +221,17 @@ class ArmService(Service):
             tcp_to_world=NDArray.of(goal.tcp_to_world.numpy()[None]),
             duration_s=goal.duration_s,
             torso_m=goal.torso_m,
+            relative_to_base=goal.relative_to_base,
         )
         return self.move_path(path)
 
     def move_path(self, goal: PathGoal) -> ArmReply:
-        q = self.joints()
+        q = q0 = self.joints()
         if goal.torso_m is not None:
             q[self.model.torso_joint] = goal.torso_m
         poses = goal.tcp_to_world.numpy()
+        if goal.relative_to_base:
+            poses = self.model.base_to_world(q) @ poses
         self._moves += 1
         solved = self._solve_path(poses, q)
         if isinstance(solved, ArmReply) and goal.branch_from_end and len(poses) > 1:
@@ -261,6 +266,8 @@ class ArmService(Service):
             solutions = (lead or solutions[:1]) + solutions[1:]
         q = self._move_joints(solutions[-1], goal.duration_s, via=solutions[:-1])
         tip, _ = self.chain.fk(q)
+        if goal.relative_to_base:  # (where the base is now: it may have driven meanwhile)
+            tip = self.model.base_to_world(q0) @ np.linalg.inv(self.model.base_to_world(q)) @ tip
         err = float(np.linalg.norm(tip[:3, 3] - poses[-1][:3, 3]))
         ok = err < 0.01
         if not ok:
@@ -274,13 +281,28 @@ class ArmService(Service):
 
     def gripper(self, cmd: GripperCommand) -> ArmReply:
         targets = self.model.finger_targets(cmd.opening_m)
+        self._finger_goal_m = cmd.opening_m
         command_id = self._send(targets, cmd.duration_s)
         q = self._wait_settled(targets, command_id, timeout_s=30.0 + 10 * cmd.duration_s, tol=0.002)
+        return self._grip_reply(q)
+
+    def grip_state(self, _req: Ack) -> ArmReply:
+        """The fingers as they are, no command: whether they hold something (stopped wider
+        than the last gripper command asked and than the empty closed gap)."""
+        return self._grip_reply(self.joints())
+
+    def _grip_reply(self, q: dict[str, float]) -> ArmReply:
         opening = self.model.opening(q)
-        holding = cmd.opening_m < opening - 0.004 and opening > self.model.empty_closed_m + 0.004
+        goal = self._finger_goal_m
+        holding = (
+            goal is not None
+            and goal < opening - 0.004
+            and opening > self.model.empty_closed_m + 0.004
+        )
         return ArmReply(ok=True, opening_m=opening, holding=holding)
 
     def stop_arm(self, _req: Ack) -> ArmReply:
         q = self.joints()
         self._send({n: q[n] for n in (*self.model.arm_joints, *self.model.finger_joints)}, 0.0)
+        self._finger_goal_m = None
         return ArmReply(ok=True, reason="holding position", opening_m=self.model.opening(q))

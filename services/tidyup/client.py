@@ -194,12 +194,20 @@ class RobotClient:
 
     # --- arm -----------------------------------------------------------------------------
     def move_tcp(
-        self, tcp_to_world: np.ndarray, *, duration_s: float = 2.0, torso_m: float | None = None
+        self,
+        tcp_to_world: np.ndarray,
+        *,
+        duration_s: float = 2.0,
+        torso_m: float | None = None,
+        relative_to_base: bool = False,
     ) -> ArmReply:
+        """The TCP to a pose (world; ``relative_to_base``: in the base's frame, the base free
+        to drive meanwhile), as one joint-space move (the arm service's ``move_pose``)."""
         goal = PoseGoal(
             tcp_to_world=NDArray.of(np.asarray(tcp_to_world, np.float64)),
             duration_s=duration_s,
             torso_m=torso_m,
+            relative_to_base=relative_to_base,
         )
         return self._call("arm", keys.arm_skill("move_pose", self.robot), goal, ArmReply, 240.0)
 
@@ -223,6 +231,12 @@ class RobotClient:
     def gripper(self, opening_m: float, duration_s: float = 0.8) -> ArmReply:
         cmd = GripperCommand(opening_m=opening_m, duration_s=duration_s)
         return self._call("arm", keys.arm_skill("gripper", self.robot), cmd, ArmReply, 120.0)
+
+    def holding(self) -> bool:
+        """Whether the fingers hold something as they are now (no gripper command: a closing
+        one to find out took 0.6 s)."""
+        reply = self._call("arm", keys.arm_skill("grip_state", self.robot), Ack(), ArmReply, 30.0)
+        return reply.holding
 
     def stop_arm(self, force: bool = False) -> ArmReply | None:
         """Hold the arm where it is. ``force``: command the sim's drives directly (the arm

@@ -28,6 +28,7 @@ import enum
 import math
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -65,6 +66,11 @@ CARRY_OFFSET_M = (0.3, 0.45)  # hand position in the base frame while carrying (
 SET_DOWN_SPOTS_M = ((0.68, 0.3), (0.52, 0.3))
 SPOT_CLEARANCE_M = 0.15
 SET_DOWN_TORSO_M = 0.15  # where the carry torso does not reach the table with the hand level
+# The empty hand while the head camera looks at an object set down on a spot (fwd, left on the
+# spot's side, from the storage pose): high, behind and beside the shoulder, outside the view
+# (at the carry point the arm hid part of a stood-up cracker box; on the far side of the base,
+# the way back over the spot to pick it up took 7.6 s, from here 5.3 s).
+LOOK_ASIDE_M = (-0.05, 0.5)
 
 
 def _line(start, goal, yaw_rad: float, step_m: float = 0.03) -> list[np.ndarray]:
@@ -493,8 +499,10 @@ class TidyupRun:
         if not ok:
             self.robot.gripper(cfg.grasp.max_opening_m)
             raise StepFailed(f"adjustment grasp: {why}")
-        self.transport(plan.grasp)
-        centre, reach = self._set_down_turned(outcome, plan, points)
+        # The turn in the hand while the base turns and drives to the storage table (3.7 s
+        # less).
+        turned = self.transport(plan.grasp, while_driving=lambda: self._turn(plan))
+        centre, reach = self._set_down_turned(outcome, plan, points, turned)
         again, support = self._look_again(
             outcome,
             [centre[0], centre[1], self.site.tray_top_z_m],
@@ -631,29 +639,42 @@ class TidyupRun:
         centre = 0.5 * (stood.min(axis=0) + stood.max(axis=0))
         return centre, float(np.linalg.norm(stood - centre, axis=1).max()) + 0.05
 
-    def _set_down_turned(
-        self, outcome: ObjectOutcome, plan, points: np.ndarray
-    ) -> tuple[np.ndarray, float]:
-        """Turn the held object base-face-down where the hand is (beside the base, clear of
-        the table), carry it over a spot on the table beside the tray, lower it, let go; the
-        hand ends high on the other side of the base, out of the head camera's view of it, the
-        head turning on the way to where the object should stand (:meth:`_stood`, returned)."""
-        cfg = self.config
-        _, _, yaw = self.robot.base_pose()
-        table = self.site.tray_top_z_m
-        here = self._hand()[0][:3, 3]
-        # 1. The turn, in place: the TCP stays put, the object swings down below it. (As one
-        # joint-space move with the way over the spot, 3 s less, seeds 3 and 4 lost the object
-        # at the set-down in two runs: the hand stopped 21-23 mm above the table, or the
-        # object ended on the floor.)
+    def _turn(self, plan) -> ArmReply:
+        """The turn of the held object base face down, in place: the TCP stays put (beside the
+        base, clear of the table), the object swings down below it. (As one joint-space move
+        with the way over the spot, 3 s less, seeds 3 and 4 lost the object at the set-down in
+        two runs: the hand stopped 21-23 mm above the table, or the object ended on the
+        floor.)"""
+        q = self.robot.joints()  # (one reading: the base may be driving)
+        yaw = q[self.robot.model.base_joints[2]]
+        here = self._tcp(q)[0][:3, 3]
         turned = plan.turned_pose(
             yaw, at_xy=here[:2], support_z_m=here[2] - plan.drop_m - plan.set_down_clearance_m
         )
-        r = self.robot.move_tcp(turned, duration_s=3.0, torso_m=cfg.carry_torso_m)
+        # In the base's frame: the base may be driving (:meth:`transport`).
+        to_base = np.linalg.inv(self.robot.model.base_to_world(q))
+        return self.robot.move_tcp(
+            to_base @ turned,
+            duration_s=3.0,
+            torso_m=self.config.carry_torso_m,
+            relative_to_base=True,
+        )
+
+    def _set_down_turned(
+        self, outcome: ObjectOutcome, plan, points: np.ndarray, turned: ArmReply
+    ) -> tuple[np.ndarray, float]:
+        """After the turn (:meth:`_turn`, its reply ``turned``), carry the held object over a
+        spot on the table beside the tray, lower it, let go; the hand ends high beside the
+        shoulder (``LOOK_ASIDE_M``), out of the head camera's view of it, the head turning on
+        the way to where the object should stand (:meth:`_stood`, returned)."""
+        cfg = self.config
+        _, _, yaw = self.robot.base_pose()
+        table = self.site.tray_top_z_m
+        r = turned
         if not r.ok and not (0 < r.position_error_m < 0.03):
             # Stopped short in free space (35 mm, touching nothing: seen once) with the object
             # still held: the next move starts from where the hand is.
-            held = r.reason.startswith("stopped") and self.robot.gripper(0.0, 0.3).holding
+            held = r.reason.startswith("stopped") and self.robot.holding()
             if not held:
                 raise StepFailed(f"turning the object: {r.reason}")
         last = ""
@@ -705,21 +726,26 @@ class TidyupRun:
             # The open fingers straddle the object's middle: back out along the approach axis,
             # level, until they are clear of it (going up past its upper half first, they
             # rocked a stood-up chips can off the table), then up well above it; from there
-            # one move to the other side of the base, the hand pointing down on arrival (the
-            # arm service turns it evenly, the TCP height changing evenly: it stays high; a
-            # turn to pointing down over the object, then two moves aside, took 11 s and
-            # half the time fell back to joint-space swings 12 cm above the object).
+            # one move aside, out of the head camera's view of the object (LOOK_ASIDE_M, on its
+            # side of the base; where the arm does not reach that, the other side), the hand
+            # pointing down on arrival (the arm service turns it evenly, the TCP height
+            # changing evenly: it stays high; a turn to pointing down over the object, then
+            # two moves aside, took 11 s and half the time fell back to joint-space swings
+            # 12 cm above the object).
             top = table + plan.grasp.length_m
             back = down[:3, 3] - 0.15 * down[:3, 0]
             high = max(down[2, 3], top) + 0.12
             self._translate(down, [back, [back[0], back[1], high]], 3.0, torso)
-            forward, left = CARRY_OFFSET_M
-            aside = [*self._beside_base(forward, -side * left), max(high, self._above_tray_z())]
             centre, reach = self._stood(plan, points, spot)
             self.robot.look_at([*centre, table], wait=False)
-            self.robot.move_tcp(
-                top_down_pose(aside, _yaw(down)), duration_s=2.0, torso_m=cfg.carry_torso_m
-            )
+            forward, left = CARRY_OFFSET_M
+            for fwd_m, left_m in (LOOK_ASIDE_M, (forward, -left)):
+                aside = [*self._beside_base(fwd_m, side * left_m), max(high, self._above_tray_z())]
+                r = self.robot.move_tcp(
+                    top_down_pose(aside, _yaw(down)), duration_s=2.0, torso_m=cfg.carry_torso_m
+                )
+                if r.ok or 0 < r.position_error_m < 0.03 or r.reason.startswith("stopped"):
+                    break
             self._left_at.append(spot)
             self._event(outcome.index, Step.ADJUST, "info", f"set down turned, side {side:+.0f}")
             return centre, reach
@@ -826,85 +852,19 @@ class TidyupRun:
         the grasp in one trial of a 20-seed run, and again on the retry)."""
         self.robot.gripper(g.opening_m)
         above = g.position_m + [0, 0, 0.12]
-        # The floor needs the torso down; a table top may need it up: the first torso from
-        # which both the pre-grasp and the grasp pose have an IK solution (checked here with
-        # the same kinematics, before the arm moves).
-        torsos = (self.config.approach_torso_m, 0.2, 0.38)
         at_storage = self._at_storage()
-        if at_storage and not in_turn:  # (the hand comes from the carry pose: at the carry
-            # torso, no torso move down and back up, 1.5 s each)
-            torsos = (self.config.carry_torso_m, *torsos)
-        torso = next(
-            (
-                t
-                for t in torsos
-                if self._reachable(g.tcp_to_world(above), t)
-                and self._reachable(g.tcp_to_world(), t)
-            ),
-            torsos[0],
-        )
+        # (From the carry pose on the storage table: at the carry torso, no torso move down
+        # and back up, 1.5 s each.)
+        torso = self._pick_torso(g, above, carry_first=at_storage and not in_turn)
         # Over the object high enough that the joint-space move there cannot dip into it (a
         # 25 cm can is in the way of a sweep from the stowed hand), then straight down.
         hover = g.position_m + [0, 0, self.config.pick_hover_m]
-        r = None
-        down = False  # (at the grasp already)
+        r, down = None, False  # (down: the motion went on down to the grasp)
         if at_storage:
-            # Beside the tray (after an adjustment): up and over in straight lines, above
-            # everything on the tray (a joint-space move knocked a standing chips can off it).
-            hover[2] = max(hover[2], self._above_tray_z())
-            # No higher than the arm reaches over the spot (the far one is out of reach that
-            # high: the straight line failed there, and the joint-space move made instead
-            # swept the fingers through the tray and threw a cracker box off it).
-            while hover[2] > above[2] and not self._reachable(g.tcp_to_world(hover), torso):
-                hover[2] -= 0.02
-            # By the carry point on the object's side, the hand turned to the grasp's yaw: the
-            # way over and down is then the way back to the carry pose reversed, on one arm
-            # configuration (from the other side of the base the way over began with a change
-            # of configuration, the one at the grasp had no straight way to the carry pose,
-            # and the joint-space move made instead threw 5 of 100 objects).
-            q = self.robot.joints()
-            tcp, hand_yaw = self._hand()
-            z = tcp[2, 3] + torso - q[self.robot.model.torso_joint]  # (after the torso move)
-            forward, left = CARRY_OFFSET_M
-            via = np.array(
-                [*self._beside_base(forward, self._side_of(g.position_m) * left), hover[2]]
-            )
-            r = ArmReply(ok=True)
-            # Up (or down) first where the hand or the hover is lower than above the tray: the
-            # way over (the hand's height changing evenly) could pass through what stands
-            # there below that height.
-            clear = self._above_tray_z() - 0.01
-            if abs(z - hover[2]) > 0.01 and min(z, hover[2]) < clear:
-                r = self._straight(
-                    [tcp[0, 3], tcp[1, 3], hover[2]],
-                    hand_yaw,
-                    duration_s=1.5,
-                    torso_m=torso,
-                    from_free_space=True,
-                    fallback_moves=1,
-                )
-            # To the carry point (one move, keeping the hand pointing down where the arm
-            # service finds a way: the straight line from the other side had no path without a
-            # jump, and finding that out took 10 s), then over and down in straight lines: one
-            # motion, solved from the grasp back where it has no path forward, so that the
-            # configuration that reaches the grasp is kept all along and any change of it is
-            # made on the way to the carry point (as separate motions, the way down from the
-            # carry torso once had a 2.6 rad jump, and a change of configuration at the carry
-            # point took 2.4 s more).
-            poses = [top_down_pose(via, g.yaw_rad)]
-            poses += _line(via, hover, g.yaw_rad) + _line(hover, g.position_m, g.yaw_rad)
-            if r.ok and not in_turn:
-                r = self.robot.move_path(poses, duration_s=5.0, torso_m=torso, branch_from_end=True)
-                down = r.ok
-                if not r.ok and r.reason.startswith("stopped"):
-                    return False, f"descend: {r.reason}"
-                r = ArmReply(ok=True)  # (no path as one motion: in turn, as below)
-            if r.ok and not down:  # the carry point, over, then down, stopping at each
-                r = self.robot.move_tcp(poses[0], duration_s=2.0, torso_m=torso)
-                if r.ok:
-                    r = self._straight(
-                        hover, g.yaw_rad, duration_s=3.0, torso_m=torso, from_free_space=True
-                    )
+            hover = self._table_hover(g, above, torso)
+            r, down = self._over_table_object(g, hover, torso, one_motion=not in_turn)
+            if down and not r.ok:
+                return False, f"descend: {r.reason}"
         if r is None or not r.ok:  # (the search area: one joint-space move from the stow)
             r = self.robot.move_tcp(g.tcp_to_world(hover), duration_s=3.0, torso_m=torso)
         if not r.ok and "no IK" in r.reason:
@@ -922,10 +882,92 @@ class TidyupRun:
         if not closed.holding:
             return False, f"fingers closed empty ({closed.opening_m * 1000:.0f} mm)"
         self._lift_to(g.position_m, lift_m, torso)
-        check = self.robot.gripper(0.0, duration_s=0.3)
-        if not check.holding:
+        if not self.robot.holding():
             return False, "the object slipped out while lifting"
         return True, ""
+
+    def _pick_torso(self, g: TopGrasp, above: np.ndarray, carry_first: bool) -> float:
+        """The floor needs the torso down; a table top may need it up: the first torso from
+        which both ``above`` the grasp and the grasp pose have an IK solution (checked here
+        with the same kinematics, before the arm moves); ``carry_first``: the carry torso
+        first."""
+        torsos = (self.config.approach_torso_m, 0.2, 0.38)
+        if carry_first:
+            torsos = (self.config.carry_torso_m, *torsos)
+        return next(
+            (
+                t
+                for t in torsos
+                if self._reachable(g.tcp_to_world(above), t)
+                and self._reachable(g.tcp_to_world(), t)
+            ),
+            torsos[0],
+        )
+
+    def _table_hover(self, g: TopGrasp, above: np.ndarray, torso: float) -> np.ndarray:
+        """The pre-grasp over an object on the storage table (beside the tray, after an
+        adjustment): above everything on the tray (the way there and over is in straight
+        lines at that height: a joint-space move knocked a standing chips can off it), but no
+        higher than the arm reaches over the spot, down to ``above`` (the far spot is out of
+        reach that high: the straight line failed there, and the joint-space move made instead
+        swept the fingers through the tray and threw a cracker box off it)."""
+        hover = g.position_m + [0, 0, self.config.pick_hover_m]
+        hover[2] = max(hover[2], self._above_tray_z())
+        while hover[2] > above[2] and not self._reachable(g.tcp_to_world(hover), torso):
+            hover[2] -= 0.02
+        return hover
+
+    def _over_table_object(
+        self, g: TopGrasp, hover: np.ndarray, torso: float, one_motion: bool
+    ) -> tuple[ArmReply, bool]:
+        """From the hand's pose (high beside the base) over an object on the storage table to
+        ``hover``, by the carry point on the object's side, the hand turned to the grasp's
+        yaw: the way over and down is then the way back to the carry pose reversed, on one arm
+        configuration (from the other side of the base the way over began with a change of
+        configuration, the one at the grasp had no straight way to the carry pose, and the
+        joint-space move made instead threw 5 of 100 objects). ``one_motion``: on down to the
+        grasp in the same motion. The last reply, and whether the motion went on down (its
+        reply says whether it got there)."""
+        q = self.robot.joints()
+        tcp, hand_yaw = self._hand()
+        z = tcp[2, 3] + torso - q[self.robot.model.torso_joint]  # (after the torso move)
+        forward, left = CARRY_OFFSET_M
+        via = np.array([*self._beside_base(forward, self._side_of(g.position_m) * left), hover[2]])
+        # Up (or down) first where the hand or the hover is lower than above the tray: the way
+        # over (the hand's height changing evenly) could pass through what stands there below
+        # that height.
+        clear = self._above_tray_z() - 0.01
+        if abs(z - hover[2]) > 0.01 and min(z, hover[2]) < clear:
+            r = self._straight(
+                [tcp[0, 3], tcp[1, 3], hover[2]],
+                hand_yaw,
+                duration_s=1.5,
+                torso_m=torso,
+                from_free_space=True,
+                fallback_moves=1,
+            )
+            if not r.ok:
+                return r, False
+        # To the carry point (one move, keeping the hand pointing down where the arm service
+        # finds a way: the straight line from the other side had no path without a jump, and
+        # finding that out took 10 s), then over and down in straight lines: one motion,
+        # solved from the grasp back where it has no path forward, so that the configuration
+        # that reaches the grasp is kept all along and any change of it is made on the way to
+        # the carry point (as separate motions, the way down from the carry torso once had a
+        # 2.6 rad jump, and a change of configuration at the carry point took 2.4 s more).
+        poses = [top_down_pose(via, g.yaw_rad)]
+        poses += _line(via, hover, g.yaw_rad) + _line(hover, g.position_m, g.yaw_rad)
+        if one_motion:
+            r = self.robot.move_path(poses, duration_s=5.0, torso_m=torso, branch_from_end=True)
+            if r.ok or r.reason.startswith("stopped"):
+                return r, True
+        # (No path as one motion, or in turn:) the carry point, then over, stopping at each.
+        r = self.robot.move_tcp(poses[0], duration_s=2.0, torso_m=torso)
+        if r.ok:
+            r = self._straight(
+                hover, g.yaw_rad, duration_s=3.0, torso_m=torso, from_free_space=True
+            )
+        return r, False
 
     def _lift_to(self, xyz: np.ndarray, dz: float, torso: float | None) -> None:
         _, yaw = self._hand()
@@ -1131,35 +1173,65 @@ class TidyupRun:
         holds (the carry clearance, 28 cm over the table, plus 5 cm)."""
         return self.site.tray_top_z_m + self.config.carry_clearance_m + 0.05
 
-    def transport(self, g: TopGrasp) -> None:
+    def transport(
+        self, g: TopGrasp, while_driving: Callable[[], ArmReply] | None = None
+    ) -> ArmReply | None:
         """Lift straight up (small steps keep the arm's configuration: no sweep through the
         other objects), back the base out of the search area, bring the hand to the carry
-        pose, then turn and drive to the storage pose. Picked from the storage table, the
-        hand only goes to the carry pose."""
+        pose, then turn and drive to the storage pose, running ``while_driving`` (an arm move
+        relative to the base) beside the turn and drive; its reply is returned. Picked from the
+        storage table, the hand only goes to the carry pose."""
+        result = None
+        if self._at_storage():  # picked from the storage table (after adjusting)
+            if self._left_at or not self._table_to_carry(g):
+                side = self._side_of(self._hand()[0][:3, 3])
+                self._lift_to_carry_z(g)
+                self._carry_pose(g, first_side=side)  # back the way the hand came
+            if while_driving is not None:
+                result = while_driving()
+        else:
+            self._lift_to_carry_z(g)
+            x, y, yaw = self.robot.base_pose()
+            sx, sy, syaw = self.site.storage_pose
+            ox, _, _ = self.site.overview_pose
+            self.robot.drive(ox, y, yaw, speed_m_s=0.3)
+            self._carry_pose(g)
+            # (The sim host runs an arm trajectory beside the base's; the arm service solves
+            # it for the base pose at its start, relative to which the carry pose is held.)
+            with ThreadPoolExecutor(max_workers=1) as pool:
+                beside = pool.submit(while_driving) if while_driving is not None else None
+                self.robot.drive(ox, y, syaw, speed_m_s=0.3)
+                self.robot.drive(sx, sy, syaw, speed_m_s=0.3)
+                result = beside.result() if beside is not None else None
+        if not self.robot.holding():
+            raise StepFailed("the object fell while carrying it")
+        return result
+
+    def _table_to_carry(self, g: TopGrasp) -> bool:
+        """From over the spot on the storage table (nothing else standing there) level to
+        the carry point on its side (outside the tray), then up there, as one motion; whether
+        the hand got there. (Straight up first, the arm does not reach the carry height over
+        the far spot, and the way round took 9 s.) Up to 6 cm lower where the arm has no path
+        that high there (a tall object: the configuration held at the spot meets its
+        limits)."""
         cfg = self.config
         tcp, hand_yaw = self._hand()
-        if self._at_storage() and not self._left_at:
-            # Picked from the storage table (after adjusting), nothing else standing there:
-            # level from over the spot to the carry point on its side (outside the tray),
-            # then up there, as one motion (straight up first, the arm does not reach the
-            # carry height over the far spot, and the way round took 9 s); up to 6 cm lower
-            # where the arm has no path that high there (a tall object: the configuration
-            # held at the spot meets its limits).
-            forward, left = CARRY_OFFSET_M
-            q = self.robot.joints()
-            start = tcp[:3, 3] + [0, 0, cfg.carry_torso_m - q[self.robot.model.torso_joint]]
-            level = [*self._beside_base(forward, self._side_of(start) * left), start[2]]
-            for dz in (0.0, 0.02, 0.04, 0.06):
-                up = [*level[:2], max(start[2], self._carry_z(g) - dz)]
-                poses = _line(start, level, hand_yaw) + _line(level, up, hand_yaw)
-                r = self._path(poses, duration_s=3.5, torso_m=cfg.carry_torso_m, fallback=[])
-                if r.ok or r.reason.startswith("stopped"):
-                    break
-            if r.ok or 0 < r.position_error_m < 0.03:
-                if not self.robot.gripper(0.0, duration_s=0.3).holding:
-                    raise StepFailed("the object fell while carrying it")
-                return
-            tcp, hand_yaw = self._hand()
+        forward, left = CARRY_OFFSET_M
+        q = self.robot.joints()
+        start = tcp[:3, 3] + [0, 0, cfg.carry_torso_m - q[self.robot.model.torso_joint]]
+        level = [*self._beside_base(forward, self._side_of(start) * left), start[2]]
+        for dz in (0.0, 0.02, 0.04, 0.06):
+            up = [*level[:2], max(start[2], self._carry_z(g) - dz)]
+            poses = _line(start, level, hand_yaw) + _line(level, up, hand_yaw)
+            r = self._path(poses, duration_s=3.5, torso_m=cfg.carry_torso_m, fallback=[])
+            if r.ok or r.reason.startswith("stopped"):
+                break
+        return r.ok or 0 < r.position_error_m < 0.03
+
+    def _lift_to_carry_z(self, g: TopGrasp) -> None:
+        """Straight up to the carry height (the torso to the carry torso first)."""
+        cfg = self.config
+        tcp, hand_yaw = self._hand()
         top = [tcp[0, 3], tcp[1, 3], self._carry_z(g)]
         # When the straight line up has no path without a joint jump (the torso rises first
         # and the hand starts low), two joint-space moves up instead.
@@ -1177,18 +1249,6 @@ class TidyupRun:
                     break
         if not r.ok:
             raise StepFailed(f"lifting: {r.reason}")
-        if self._at_storage():  # picked from the storage table (after adjusting)
-            self._carry_pose(g, first_side=self._side_of(top))  # back the way the hand came
-        else:
-            x, y, yaw = self.robot.base_pose()
-            sx, sy, syaw = self.site.storage_pose
-            ox, _, _ = self.site.overview_pose
-            self.robot.drive(ox, y, yaw, speed_m_s=0.3)
-            self._carry_pose(g)
-            self.robot.drive(ox, y, syaw, speed_m_s=0.3)
-            self.robot.drive(sx, sy, syaw, speed_m_s=0.3)
-        if not self.robot.gripper(0.0, duration_s=0.3).holding:
-            raise StepFailed("the object fell while carrying it")
 
     def _carry_z(self, g: TopGrasp) -> float:
         return self.site.tray_top_z_m + 0.05 + self.config.carry_clearance_m + g.tcp_height_m

@@ -361,7 +361,7 @@ def test_the_straight_way_down_to_a_can_on_the_floor_from_a_wound_up_arm_has_no_
     then straight down to the grasp. Near the stretched arm's limit the pull toward the rest
     posture held IK 2.0 mm from the goal (the tolerance is 2 mm), the solution taken from
     another seed lay 1.31 rad away, and the joint-space move made instead stopped 54 mm above
-    the can (two demo runs of three)."""
+    the can (three runs of seed 0 in four: a demo and two replays)."""
     from services.arm.kinematics import solve_path
 
     chain = _chain()

@@ -226,12 +226,13 @@ class ArmService(Service):
         return self.move_path(path)
 
     def move_path(self, goal: PathGoal) -> ArmReply:
-        q = q0 = self.joints()
+        q = self.joints()
         if goal.torso_m is not None:
             q[self.model.torso_joint] = goal.torso_m
+        base = self.model.base_to_world(q)  # (where the base stands as the goal arrives)
         poses = goal.tcp_to_world.numpy()
         if goal.relative_to_base:
-            poses = self.model.base_to_world(q) @ poses
+            poses = base @ poses
         self._moves += 1
         solved = self._solve_path(poses, q)
         if isinstance(solved, ArmReply) and goal.branch_from_end and len(poses) > 1:
@@ -267,7 +268,7 @@ class ArmService(Service):
         q = self._move_joints(solutions[-1], goal.duration_s, via=solutions[:-1])
         tip, _ = self.chain.fk(q)
         if goal.relative_to_base:  # (where the base is now: it may have driven meanwhile)
-            tip = self.model.base_to_world(q0) @ np.linalg.inv(self.model.base_to_world(q)) @ tip
+            tip = base @ np.linalg.inv(self.model.base_to_world(q)) @ tip
         err = float(np.linalg.norm(tip[:3, 3] - poses[-1][:3, 3]))
         ok = err < 0.01
         if not ok:

@@ -861,7 +861,7 @@ class TidyupRun:
         hover = g.position_m + [0, 0, self.config.pick_hover_m]
         r, down = None, False  # (down: the motion went on down to the grasp)
         if at_storage:
-            hover = self._table_hover(g, above, torso)
+            hover = self._table_hover(g, hover, above, torso)
             r, down = self._over_table_object(g, hover, torso, one_motion=not in_turn)
             if down and not r.ok:
                 return False, f"descend: {r.reason}"
@@ -904,14 +904,16 @@ class TidyupRun:
             torsos[0],
         )
 
-    def _table_hover(self, g: TopGrasp, above: np.ndarray, torso: float) -> np.ndarray:
-        """The pre-grasp over an object on the storage table (beside the tray, after an
-        adjustment): above everything on the tray (the way there and over is in straight
-        lines at that height: a joint-space move knocked a standing chips can off it), but no
-        higher than the arm reaches over the spot, down to ``above`` (the far spot is out of
-        reach that high: the straight line failed there, and the joint-space move made instead
-        swept the fingers through the tray and threw a cracker box off it)."""
-        hover = g.position_m + [0, 0, self.config.pick_hover_m]
+    def _table_hover(
+        self, g: TopGrasp, hover: np.ndarray, above: np.ndarray, torso: float
+    ) -> np.ndarray:
+        """``hover`` as the pre-grasp over an object on the storage table (beside the tray,
+        after an adjustment): raised above everything on the tray (the way there and over is
+        in straight lines at that height: a joint-space move knocked a standing chips can off
+        it), but no higher than the arm reaches over the spot, down to ``above`` (the far spot
+        is out of reach that high: the straight line failed there, and the joint-space move
+        made instead swept the fingers through the tray and threw a cracker box off it)."""
+        hover = hover.copy()
         hover[2] = max(hover[2], self._above_tray_z())
         while hover[2] > above[2] and not self._reachable(g.tcp_to_world(hover), torso):
             hover[2] -= 0.02

@@ -25,10 +25,10 @@ from services.bus import keys
 from services.bus.config import BusConfig, Mode, free_tcp_endpoint
 from services.bus.messages import SimCommand, SimOp, SimStatus, SimTruth, TruthRequest
 from services.bus.rpc import RpcError, call
-from services.common.trays import load_trays
+from services.world.trays import load_trays
 from services.evaluator.tidyup import fell, score
-from services.sim.spec import load_catalog, load_scene
-from services.tidyup.client import StepFailed
+from services.world.spec import load_catalog, load_scene
+from services.task.errors import StepFailed
 from services.tidyup.flow import System, TaskEvent, TidyupConfig
 from services.tidyup.record import RunRecord, TrialResult, seconds
 from services.tidyup.service import TidyupService

@@ -23,7 +23,7 @@ from rich.table import Table
 from cli.errors import config_errors
 from cli.status import alive_services, health_table
 from services.bus.config import DEFAULT_ENDPOINT, BusConfig, Mode, check_endpoint, open_session
-from services.sim.spec import load_scene
+from services.world.spec import load_scene
 
 console = Console()
 

@@ -16,14 +16,14 @@ from services.bus.config import BusConfig, open_session
 from services.bus.messages import SimTruth, TruthRequest
 from services.bus.rpc import call
 from services.bus.service import Service
-from services.common.trays import load_trays
+from services.world.trays import load_trays
 from services.evaluator.tidyup import score
 from services.packing.messages import PackReply, PackRequest
 from services.packing.service import PackingService
 from services.perception.service import PerceptionService
 from services.posture.service import PostureService
 from services.sim.host import SimHost, SimHostConfig
-from services.sim.spec import SCENES_DIR, load_catalog, load_scene
+from services.world.spec import SCENES_DIR, load_catalog, load_scene
 from services.tidyup.flow import Step, TidyupConfig
 from services.tidyup.service import TidyupService
 from services.tidyup.site import site_map

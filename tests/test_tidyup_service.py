@@ -51,7 +51,7 @@ def test_the_clock_after_a_sim_reset_is_the_new_one(bus_session) -> None:
     from services.bus import keys
     from services.bus.codec import encode
     from services.bus.messages import Header, JointState
-    from services.tidyup.client import RobotClient
+    from services.skills.client import RobotClient
 
     pub = bus_session.declare_publisher(keys.joint_state())
     client = RobotClient(bus_session)
@@ -93,7 +93,7 @@ def test_a_look_where_the_head_points_already_is_no_move_and_one_without_waiting
     from services.bus import keys
     from services.bus.codec import decode, encode
     from services.bus.messages import Header, JointState, JointTargets
-    from services.tidyup.client import RobotClient
+    from services.skills.client import RobotClient
 
     client = RobotClient(bus_session)
     names = [j.name for j in client.head.joints if j.type != "fixed"]

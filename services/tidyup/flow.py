@@ -42,8 +42,9 @@ from services.perception.messages import ObjectsReply, PerceivedObject, TrayRepl
 from services.perception.pointcloud import Plane
 from services.posture.geometric import GeometricVerifier, identify
 from services.posture.messages import BaseFaceRequest, PostureRequest
-from services.sim.spec import ObjectModel
-from services.tidyup.client import RobotClient, StepFailed, StepTimeout
+from services.world.spec import ObjectModel
+from services.skills.client import RobotClient
+from services.task.errors import StepFailed, StepTimeout
 from services.tidyup.grasp import (
     GraspConfig,
     GraspError,

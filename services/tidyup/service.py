@@ -22,8 +22,9 @@ import zenoh
 from services.bus import keys
 from services.bus.codec import Message, register
 from services.bus.service import Service
-from services.sim.spec import ObjectModel
-from services.tidyup.client import RobotClient, StepFailed
+from services.world.spec import ObjectModel
+from services.skills.client import RobotClient
+from services.task.errors import StepFailed
 from services.tidyup.flow import ObjectOutcome, TaskEvent, TidyupConfig, TidyupRun
 from services.tidyup.site import SiteMap
 

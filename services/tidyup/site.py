@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.common.geometry import rot_z
-from services.sim.spec import FurnitureKind, Scene
+from services.world.spec import FurnitureKind, Scene
 
 SEARCH_STANDOFF_M = 1.15  # base centre to search-area centre for the overview
 TRAY_STANDOFF_M = 0.68  # base centre to tray centre when placing

@@ -33,24 +33,13 @@ from services.bus.messages import (
 from services.bus.rpc import RpcError, call
 from services.packing.messages import PackReply, PackRequest
 from services.perception.messages import ObjectsReply, ObjectsRequest, TrayReply, TrayRequest
+from services.task.errors import StepFailed, StepTimeout
 from services.posture.messages import (
     BaseFaceReply,
     BaseFaceRequest,
     PostureReply,
     PostureRequest,
 )
-
-
-class StepFailed(RuntimeError):
-    """A step could not be done; ``reason`` is for the run record."""
-
-    def __init__(self, reason: str) -> None:
-        super().__init__(reason)
-        self.reason = reason
-
-
-class StepTimeout(StepFailed):
-    """A step ran past its time; the arm may still be moving (the flow holds it)."""
 
 
 class RobotClient:

@@ -29,7 +29,7 @@ from services.posture.clip_verifier import ClipVerifier
 from services.posture.evaluation import Evaluation, ImageResult, Verifiers, evaluate
 from services.posture.fusion import Decision
 from services.posture.prompts import prompts_dir
-from services.tidyup.record import seconds
+from services.task.registry import tasks
 
 app = typer.Typer(no_args_is_help=True, help="Rerun the papers' experiments in simulation.")
 console = Console()
@@ -200,82 +200,7 @@ def posture(
     write_sheet(evaluation, images / "contact_sheet.png")
 
 
-# --- Experiment II: the tidy-up run (Table III) -----------------------------------------------
-PAPER_TABLE_III = {
-    "proposed": ([5, 5, 4], [0, 0, 1]),
-    "previous": ([0, 0, 0], [1, 2, 0]),
-}
-
-
-@app.command()
-def tidyup(
-    trials: Annotated[int, typer.Option(min=1, help="Trials per system (paper: 3).")] = 3,
-    seed: Annotated[int, typer.Option(help="First trial's seed.")] = 0,
-    systems: Annotated[
-        list[str] | None, typer.Option("--system", help="Systems to run (default: all three).")
-    ] = None,
-    out: Annotated[Path, typer.Option(help="Where the runs go.")] = Path("runs/experiment_tidyup"),
-    realtime_factor: Annotated[float, typer.Option(help="Sim speed target.")] = 1.0,
-) -> None:
-    """Tidy-up Table III: 3 trials x 5 objects (3 default + 2 non-default) for each system."""
-    from cli.run import run_tidyup
-    from services.tidyup.flow import System
-
-    chosen = [System(s) for s in (systems or [s.value for s in System])]
-    records = {}
-    for system in chosen:
-        console.rule(f"{system.value} system")
-        records[system.value] = run_tidyup(
-            scene="home_tidyup",
-            seed=seed,
-            objects=None,
-            trials=trials,
-            system=system,
-            out=out / system.value,
-            realtime_factor=realtime_factor,
-        )
-    table = Table(title="Experiment II (tidy-up paper Table III): successful placements / fell")
-    for col in (
-        "system",
-        "trial",
-        "seed",
-        "ours: success /5",
-        "ours: fell",
-        "paper: success /5",
-        "paper: fell",
-    ):
-        table.add_column(col)
-    for name, record in records.items():
-        paper = PAPER_TABLE_III.get(name)
-        for t in record.trials:
-            p_ok = str(paper[0][t.trial]) if paper and t.trial < 3 else "-"
-            p_fell = str(paper[1][t.trial]) if paper and t.trial < 3 else "-"
-            table.add_row(
-                name,
-                str(t.trial + 1),
-                str(t.seed),
-                str(t.successes),
-                str(len(t.fell)),
-                p_ok,
-                p_fell,
-            )
-        s = record.summary()
-        table.add_row(
-            f"[bold]{name}[/]",
-            "all",
-            "",
-            f"[bold]{s['successes']}/{s['objects']}[/]",
-            "",
-            f"{sum(paper[0])}/15" if paper else "-",
-            "",
-        )
-    console.print(table)
-    for name, record in records.items():
-        s = record.summary()
-        console.print(
-            f"{name}: median sim time per placed object {seconds(s['median_sim_s_per_object'])} "
-            f"(adjusted {seconds(s['median_sim_s_adjusted'])}, plain "
-            f"{seconds(s['median_sim_s_plain'])};"
-            f" paper ~60 s, +30 s with an adjustment); wall {s['wall_s']:.0f} s; report "
-            f"{record.directory / 'report.md'}"
-        )
+for _spec in tasks().values():
+    _module = _spec.cli_module()
+    if hasattr(_module, "experiment"):
+        app.command(_spec.name, help=_module.experiment.__doc__)(_module.experiment)

@@ -21,6 +21,7 @@ from cli import (
     tray,
     up,
 )
+from services.task.registry import DEFAULT_TASK, task
 
 app = typer.Typer(
     name="stowbot",
@@ -63,5 +64,5 @@ bench.app.command("perception")(bench_perception)
 app.add_typer(bench.app, name="bench", help="Benchmarks that print figures.")
 app.command("status")(status.status)
 app.command("up")(up.up)
-app.command("demo")(up.demo)
+app.command("demo")(task(DEFAULT_TASK).cli_module().demo)
 app.command("pack")(pack.pack)

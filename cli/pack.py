@@ -19,7 +19,6 @@ from rich.table import Table
 
 from cli.errors import config_errors, err_console
 from cli.perceive import build_views, tray_name, tray_size
-from services.world.trays import load_trays
 from services.packing import (
     GripperSpec,
     PackingConfig,
@@ -33,6 +32,7 @@ from services.perception.masks import object_mask
 from services.perception.objects import detect_objects
 from services.perception.tray import TrayNotFound, perceive_tray
 from services.world.spec import load_scene
+from services.world.trays import load_trays
 
 console = Console()
 

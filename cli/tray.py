@@ -16,6 +16,7 @@ from rich.console import Console
 from rich.table import Table
 
 from cli.errors import config_errors, err_console
+from services.world.spec import list_scenes
 from services.world.trays import (
     TRAYS_ENV,
     TraySize,
@@ -24,7 +25,6 @@ from services.world.trays import (
     save_trays,
     trays_path,
 )
-from services.world.spec import list_scenes
 
 app = typer.Typer(no_args_is_help=True)
 console = Console()

@@ -54,3 +54,49 @@ def test_service_does_not_ask_the_sim_for_ground_truth(package: Path) -> None:
         text = path.read_text()
         for name in ("SIM_TRUTH", "TruthRequest", "SimTruth"):
             assert name not in text, f"{path.relative_to(ROOT)} uses {name} (evaluator only)"
+
+
+TASKS = sorted(p.name for p in (ROOT / "services").iterdir() if (p / "task.py").is_file())
+SHARED = sorted(
+    p
+    for p in (ROOT / "services").iterdir()
+    if p.is_dir() and p.name not in {*TASKS, "__pycache__"}
+)
+
+
+def _imported_packages(package: Path) -> set[str]:
+    """The ``services.<name>`` packages that modules under ``package`` import."""
+    return {
+        n.split(".")[1]
+        for path in package.rglob("*.py")
+        for n in _imports(path)
+        if n.startswith("services.") and n.count(".") >= 1
+    }
+
+
+def test_the_registry_finds_every_task_package() -> None:
+    from services.task.registry import tasks
+
+    assert TASKS and sorted(tasks()) == TASKS
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_a_task_package_never_imports_another(task: str) -> None:
+    others = _imported_packages(ROOT / "services" / task) & (set(TASKS) - {task})
+    assert not others, f"services/{task} imports the task packages {sorted(others)}"
+
+
+@pytest.mark.parametrize("package", SHARED, ids=lambda p: p.name)
+def test_a_shared_package_never_imports_a_task(package: Path) -> None:
+    tasks = _imported_packages(package) & set(TASKS)
+    assert not tasks, f"services/{package.name} imports the task packages {sorted(tasks)}"
+
+
+def test_no_module_is_longer_than_500_lines() -> None:
+    long = {
+        str(p.relative_to(ROOT)): n
+        for folder in ("services", "cli")
+        for p in (ROOT / folder).rglob("*.py")
+        if (n := len(p.read_text().splitlines())) > 500
+    }
+    assert not long, f"modules over 500 lines (one idea each?): {long}"

@@ -40,8 +40,8 @@ def _pose(xyz) -> NDArray:
 
 
 def test_fk_matches_the_simulated_robot() -> None:
-    from services.world.spec import load_scene
     from services.sim.world import build_world
+    from services.world.spec import load_scene
 
     world = build_world(load_scene("home_tidyup"))
     robot = world.robot
@@ -305,7 +305,7 @@ def test_a_change_of_arm_configuration_keeps_the_hand_pointing_down() -> None:
 
 
 def _pose_at(xyz, yaw: float) -> np.ndarray:
-    from services.tidyup.grasp import top_down_pose
+    from services.skills.motions import top_down_pose
 
     return top_down_pose(xyz, yaw)
 

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from services.common.geometry import rot_x
-from services.world.trays import load_trays
 from services.perception.config import DetectionConfig, MaskConfig
 from services.perception.masks import TopDownMask, object_mask
 from services.perception.objects import cluster_masks, detect_objects
 from services.perception.pointcloud import Plane
 from services.perception.tray import TrayNotFound, locate_tray, perceive_tray
+from services.world.trays import load_trays
 
 WIDTH_PX = 320
 TRAY = load_trays()["tray_37x29"]

@@ -12,8 +12,8 @@ import pytest
 
 from services.camera.driver import CameraDriver
 from services.lidar.driver import LidarDriver
-from services.world.spec import Posture, load_scene
 from services.sim.world import build_world, settle
+from services.world.spec import Posture, load_scene
 
 
 def _poses(world) -> dict[str, np.ndarray]:

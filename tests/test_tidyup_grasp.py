@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from services.perception.pointcloud import Plane
+from services.skills.motions import top_down_pose
 from services.tidyup.grasp import (
     GraspConfig,
     GraspError,
@@ -15,7 +16,6 @@ from services.tidyup.grasp import (
     plan_tip,
     plan_top_grasp,
     stamp_footprint,
-    top_down_pose,
 )
 
 FLOOR = Plane(normal=np.array([0.0, 0.0, 1.0]), offset_m=0.0)

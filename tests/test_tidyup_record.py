@@ -1,4 +1,4 @@
-"""The run record: events and objects as JSON lines, PNGs, a report that embeds them."""
+"""The run record: events and items as JSON lines, PNGs, a report that embeds them."""
 
 from __future__ import annotations
 
@@ -6,15 +6,19 @@ import json
 
 import numpy as np
 
-from services.tidyup.flow import ObjectOutcome, Step, TaskEvent
-from services.tidyup.record import RunRecord, TrialResult
+from services.task.record import RunRecord, TrialResult
+from services.task.runner import TaskEvent
+from services.tidyup.context import ObjectOutcome, Step
+from services.tidyup.report import TidyupReport
 
 
 def test_record_writes_lines_pictures_and_a_report(tmp_path) -> None:
-    record = RunRecord(directory=tmp_path / "run", system="proposed", scene="home_tidyup")
+    record = RunRecord(
+        directory=tmp_path / "run", system="proposed", scene="home_tidyup", report=TidyupReport()
+    )
     record.event(
         TaskEvent(
-            object_index=0,
+            item_index=0,
             step=Step.GRASP,
             phase="done",
             sim_time_s=3.0,
@@ -28,7 +32,7 @@ def test_record_writes_lines_pictures_and_a_report(tmp_path) -> None:
     placed = ObjectOutcome(index=0, object_type="tomato_soup_can", placed=True, sim_s=61.0)
     skipped = ObjectOutcome(index=1, object_type="bowl", skipped_reason="no grasp: too wide")
     for o in (placed, skipped):
-        record.object_done(o, {"knocked_over": []})
+        record.item_done(o, {"knocked_over": []})
     scores = {
         "tomato_soup_can_0": {
             "type": "tomato_soup_can",
@@ -62,7 +66,7 @@ def test_record_writes_lines_pictures_and_a_report(tmp_path) -> None:
     run = tmp_path / "run"
     (event,) = [json.loads(line) for line in (run / "events.jsonl").read_text().splitlines()]
     assert event["step"] == "grasp" and event["phase"] == "done"
-    assert len((run / "objects.jsonl").read_text().splitlines()) == 2
+    assert len((run / "items.jsonl").read_text().splitlines()) == 2
     assert (run / "t0_obj0_mask.png").stat().st_size > 0
     report = (run / "report.md").read_text()
     assert "1 / 2 objects on the tray" in report

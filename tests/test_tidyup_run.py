@@ -16,19 +16,19 @@ from services.bus.config import BusConfig, open_session
 from services.bus.messages import SimTruth, TruthRequest
 from services.bus.rpc import call
 from services.bus.service import Service
-from services.world.trays import load_trays
 from services.evaluator.tidyup import score
 from services.packing.messages import PackReply, PackRequest
 from services.packing.service import PackingService
 from services.perception.service import PerceptionService
 from services.posture.service import PostureService
 from services.sim.host import SimHost, SimHostConfig
-from services.world.spec import SCENES_DIR, load_catalog, load_scene
-from services.tidyup.flow import Step, TidyupConfig
+from services.tidyup.context import Step, TidyupConfig
 from services.tidyup.service import TidyupService
 from services.tidyup.site import site_map
+from services.world.spec import SCENES_DIR, load_catalog, load_scene
+from services.world.trays import load_trays
 
-pytestmark = pytest.mark.render
+pytestmark = [pytest.mark.render, pytest.mark.slow]
 
 
 def _scene(tmp_path, objects: list[str], extra: str = ""):
@@ -104,7 +104,7 @@ def test_an_upright_can_goes_onto_the_tray(tmp_path) -> None:
         assert {Step.TRAY, Step.PACK, Step.PLACE, Step.CHECK} <= done
         assert outcome.observed_error_mm is not None and outcome.observed_error_mm < 30
         # CLIP was given the camera's picture and the object's mask (it may lack weights).
-        (verdict,) = [e.detail for e in stack.events if e.step is Step.VERIFY and e.phase == "info"]
+        (verdict,) = [e.detail for e in stack.events if e.step == Step.VERIFY and e.phase == "info"]
         assert "clip: " in verdict and "carries no image" not in verdict, verdict
     finally:
         stack.close()
@@ -120,7 +120,7 @@ def test_a_lying_can_is_stood_up_then_placed(tmp_path) -> None:
         (outcome,) = stack.run()
         infos = [e.detail for e in stack.events if e.phase == "info"]
         assert outcome.adjusted and outcome.placed, (outcome, infos)
-        verdicts = [e.detail.split(":")[0] for e in stack.events if e.step is Step.VERIFY]
+        verdicts = [e.detail.split(":")[0] for e in stack.events if e.step == Step.VERIFY]
         assert [v for v in verdicts if v in ("default", "non_default")] == [
             "non_default",
             "default",
@@ -147,7 +147,7 @@ def test_a_box_too_wide_to_grasp_where_it_lies_is_pushed_up_onto_its_base_then_p
         assert outcome.adjusted and outcome.placed, (outcome, infos)
         assert any("pushing it over its base edge" in d for d in infos), infos
         assert not any(d.startswith("set down turned") for d in infos), infos
-        verdicts = [e.detail.split(":")[0] for e in stack.events if e.step is Step.VERIFY]
+        verdicts = [e.detail.split(":")[0] for e in stack.events if e.step == Step.VERIFY]
         assert [v for v in verdicts if v in ("default", "non_default")] == [
             "non_default",
             "default",
@@ -191,7 +191,7 @@ def test_an_object_knocked_over_by_a_failed_grasp_is_adjusted_then_placed(tmp_pa
     stack = Stack(_scene(tmp_path, [], extra=lying), arm=MissesOnce, posture=FooledOnce)
     try:
         (outcome,) = stack.run()
-        said = [(e.step.value, e.phase, e.detail) for e in stack.events if e.detail]
+        said = [(e.step, e.phase, e.detail) for e in stack.events if e.detail]
         assert MissesOnce.missed and outcome.adjusted and outcome.placed, (outcome, said)
         knocked = ("grasp", "failed", "a failed grasp knocked it out of its default posture")
         assert knocked in said and ("adjust", "info", "knocked over: adjusting it") in said, said
@@ -271,7 +271,7 @@ def test_a_failed_grasp_is_retried_then_the_object_is_skipped(tmp_path) -> None:
         (outcome,) = stack.run(grasp_attempts=2)
         assert not outcome.placed
         assert outcome.skipped_reason.startswith("grasp failed 2 times: fingers closed empty")
-        grasp_infos = [e for e in stack.events if e.step is Step.GRASP and e.phase == "info"]
+        grasp_infos = [e for e in stack.events if e.step == Step.GRASP and e.phase == "info"]
         assert [e.detail.split(":")[0] for e in grasp_infos] == ["attempt 1", "attempt 2"]
         assert len(closes) >= 2
     finally:
@@ -287,7 +287,7 @@ def test_a_step_past_its_timeout_is_cut_off_and_the_arm_held(tmp_path) -> None:
         (outcome,) = stack.run(step_timeouts_s={"grasp": 1.0})
         assert not outcome.placed
         assert outcome.skipped_reason == "grasp timed out (1 s)"
-        grasp = {e.phase: e for e in stack.events if e.step is Step.GRASP}
+        grasp = {e.phase: e for e in stack.events if e.step == Step.GRASP}
         assert grasp["failed"].wall_time_s - grasp["start"].wall_time_s < 2.5
         assert "done" not in grasp
     finally:
@@ -320,7 +320,7 @@ def test_an_object_off_its_plan_is_picked_up_and_put_back(tmp_path) -> None:
         seen = [
             float(e.detail.split(" mm")[0].split()[-1])
             for e in stack.events
-            if e.step is Step.CHECK and e.phase == "info" and e.detail.startswith("seen")
+            if e.step == Step.CHECK and e.phase == "info" and e.detail.startswith("seen")
         ]
         tolerance = TidyupConfig().check_tolerance_mm
         assert len(seen) == 2 and seen[0] > tolerance and seen[1] < 15, seen
@@ -376,7 +376,7 @@ def test_a_placement_blocked_on_the_way_down_is_planned_again_with_a_wider_margi
     packing = OntoTheCan("packing", session=stack.session).start()
     try:
         (outcome,) = stack.run()
-        infos = [e.detail for e in stack.events if e.step is Step.PLACE and e.phase == "info"]
+        infos = [e.detail for e in stack.events if e.step == Step.PLACE and e.phase == "info"]
         assert outcome.placed, (outcome, infos)
         assert margins == [None, TidyupConfig().blocked_margin_mm], margins
         assert len(infos) == 1 and infos[0].startswith("blocked"), infos

@@ -13,8 +13,8 @@ import numpy as np
 import sapien
 
 from services.common.geometry import look_at, matrix_to_quat_wxyz, rpy_to_matrix
-from services.world.spec import CameraSpec
 from services.sim.world import World
+from services.world.spec import CameraSpec
 
 
 @dataclass(kw_only=True)

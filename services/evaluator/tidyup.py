@@ -18,9 +18,9 @@ import cv2
 import numpy as np
 
 from services.bus.messages import SimTruth, TrueFurniture, TrueObject
-from services.world.trays import TraySize
 from services.posture.shape import UPSIDE_DOWN_LOOKS_DEFAULT, model_surface
 from services.world.spec import ObjectModel
+from services.world.trays import TraySize
 
 
 @dataclass(kw_only=True, frozen=True)

@@ -10,8 +10,8 @@ import numpy as np
 import sapien
 
 from services.common.geometry import matrix_to_quat_wxyz, quat_wxyz_to_matrix, rpy_to_matrix
-from services.world.spec import LidarSpec
 from services.sim.world import World
+from services.world.spec import LidarSpec
 
 _MARCH_STEP_M = 0.01
 

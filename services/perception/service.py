@@ -18,7 +18,6 @@ from services.bus.codec import NDArray
 from services.bus.messages import CaptureRequest, RGBDFrame
 from services.bus.rpc import RpcError, call
 from services.bus.service import Service
-from services.world.trays import load_trays
 from services.perception.config import MaskConfig, TrayConfig
 from services.perception.masks import object_mask
 from services.perception.messages import (
@@ -30,6 +29,7 @@ from services.perception.messages import (
 )
 from services.perception.objects import NothingInView, detect_objects
 from services.perception.tray import TrayNotFound, perceive_tray
+from services.world.trays import load_trays
 
 
 class Frame:

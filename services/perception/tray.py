@@ -56,7 +56,6 @@ import cv2
 import numpy as np
 from scipy.optimize import least_squares
 
-from services.world.trays import TraySize
 from services.perception.config import TrayConfig, TraySegmentationConfig
 from services.perception.masks import TopDownMask, fill_points, point_spacing_mm
 from services.perception.pointcloud import (
@@ -68,6 +67,7 @@ from services.perception.pointcloud import (
     project,
     world_points,
 )
+from services.world.trays import TraySize
 
 CORNER_NAMES = ("TL", "TR", "BL", "BR")
 

@@ -43,8 +43,8 @@ from services.camera.driver import CameraDriver
 from services.camera.service import CameraService
 from services.lidar.driver import LidarDriver
 from services.lidar.service import LidarService
-from services.world.spec import Scene, load_scene
 from services.sim.world import World, build_world, settle
+from services.world.spec import Scene, load_scene
 
 log = logging.getLogger(__name__)
 

@@ -14,7 +14,6 @@ import numpy as np
 import sapien
 
 from services.common.geometry import matrix_to_quat_wxyz, rot_z, rpy_to_matrix
-from services.world.trays import TraySize, load_trays
 from services.sim.layout import PlacedObject, sample_layout
 from services.sim.robot import Robot, ignore_floor_contacts, load_fetch
 from services.world.spec import (
@@ -27,6 +26,7 @@ from services.world.spec import (
     Shape,
     load_catalog,
 )
+from services.world.trays import TraySize, load_trays
 
 # SAPIEN cylinders lie along x; our object frames put cylinder axes along z.
 _CYL_TO_Z = sapien.Pose(q=matrix_to_quat_wxyz(np.array([[0, 0, -1], [0, 1, 0], [1, 0, 0.0]])))

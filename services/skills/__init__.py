@@ -1,1 +1,3 @@
-"""Robot skills over the bus (no simulator): the robot client and generic motions. They know no task."""
+"""Robot skills over the bus (no simulator): the robot client and generic motions.
+
+They know no task."""

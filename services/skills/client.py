@@ -20,7 +20,7 @@ from services.arm.kinematics import Chain
 from services.arm.messages import ArmReply, GripperCommand, PathGoal, PoseGoal
 from services.arm.robot_model import FETCH, RobotModel
 from services.bus import keys
-from services.bus.codec import NDArray, decode
+from services.bus.codec import NDArray, decode, encode
 from services.bus.messages import (
     Ack,
     BaseGoal,
@@ -31,15 +31,8 @@ from services.bus.messages import (
     next_command_id,
 )
 from services.bus.rpc import RpcError, call
-from services.packing.messages import PackReply, PackRequest
 from services.perception.messages import ObjectsReply, ObjectsRequest, TrayReply, TrayRequest
 from services.task.errors import StepFailed, StepTimeout
-from services.posture.messages import (
-    BaseFaceReply,
-    BaseFaceRequest,
-    PostureReply,
-    PostureRequest,
-)
 
 
 class RobotClient:
@@ -131,7 +124,7 @@ class RobotClient:
         cid = next_command_id()
         x_m, y_m, yaw_rad = float(x_m), float(y_m), float(yaw_rad)
         goal = BaseGoal(x_m=x_m, y_m=y_m, yaw_rad=yaw_rad, max_speed_m_s=speed_m_s, command_id=cid)
-        self._put(keys.base_goal(self.robot), goal)
+        self.put(keys.base_goal(self.robot), goal)
         self._wait_done(cid, timeout_s, f"base move to ({x_m:.2f}, {y_m:.2f})")
         time.sleep(0.05)
         deadline = time.monotonic() + 10.0
@@ -152,7 +145,7 @@ class RobotClient:
             duration_s=duration_s,
             command_id=cid,
         )
-        self._put(keys.joint_targets(self.robot), msg)
+        self.put(keys.joint_targets(self.robot), msg)
         if wait:
             self._wait_done(cid, timeout_s, f"joint move of {', '.join(targets)}")
 
@@ -198,7 +191,7 @@ class RobotClient:
             torso_m=torso_m,
             relative_to_base=relative_to_base,
         )
-        return self._call("arm", keys.arm_skill("move_pose", self.robot), goal, ArmReply, 240.0)
+        return self.call("arm", keys.arm_skill("move_pose", self.robot), goal, ArmReply, 240.0)
 
     def move_path(
         self,
@@ -215,67 +208,56 @@ class RobotClient:
             torso_m=torso_m,
             branch_from_end=branch_from_end,
         )
-        return self._call("arm", keys.arm_skill("move_path", self.robot), goal, ArmReply, 240.0)
+        return self.call("arm", keys.arm_skill("move_path", self.robot), goal, ArmReply, 240.0)
 
     def gripper(self, opening_m: float, duration_s: float = 0.8) -> ArmReply:
         cmd = GripperCommand(opening_m=opening_m, duration_s=duration_s)
-        return self._call("arm", keys.arm_skill("gripper", self.robot), cmd, ArmReply, 120.0)
+        return self.call("arm", keys.arm_skill("gripper", self.robot), cmd, ArmReply, 120.0)
 
     def holding(self) -> bool:
         """Whether the fingers hold something as they are now (no gripper command: a closing
         one to find out took 0.6 s)."""
-        reply = self._call("arm", keys.arm_skill("grip_state", self.robot), Ack(), ArmReply, 30.0)
+        reply = self.call("arm", keys.arm_skill("grip_state", self.robot), Ack(), ArmReply, 30.0)
         return reply.holding
 
     def stop_arm(self, force: bool = False) -> ArmReply | None:
         """Hold the arm where it is. ``force``: command the sim's drives directly (the arm
         service answers skills one at a time, so its stop would wait for the current move)."""
         if not force:
-            return self._call("arm", keys.arm_skill("stop", self.robot), Ack(), ArmReply, 10.0)
+            return self.call("arm", keys.arm_skill("stop", self.robot), Ack(), ArmReply, 10.0)
         q = self.joints()
         names = [*self.model.arm_joints, *self.model.finger_joints, self.model.torso_joint]
         hold = JointTargets(names=names, positions=[q[n] for n in names], duration_s=0.0)
-        self._put(keys.joint_targets(self.robot), hold)
+        self.put(keys.joint_targets(self.robot), hold)
         return None
 
     def snapshot(self, camera: str = "head") -> np.ndarray:
         """An RGB picture from a camera, for the run record (not for decisions)."""
-        frame = self._call(
+        frame = self.call(
             "camera", keys.camera_capture(camera, self.robot), CaptureRequest(), RGBDFrame, 60.0
         )
         return frame.rgb.numpy()
 
-    # --- perception, posture, packing ------------------------------------------------------
+    # --- perception ----------------------------------------------------------------------
     def objects(
         self, mm_per_px: float = 1.0, roi: tuple[float, float, float] | None = None
     ) -> ObjectsReply:
         req = ObjectsRequest(mm_per_px=mm_per_px, roi=roi)
-        return self._call(
+        return self.call(
             "perception", keys.perception("objects", self.robot), req, ObjectsReply, 120.0
         )
 
     def tray(self, tray: str, mm_per_px: float = 1.0) -> TrayReply:
         req = TrayRequest(tray=tray, mm_per_px=mm_per_px)
-        return self._call("perception", keys.perception("tray", self.robot), req, TrayReply, 120.0)
-
-    def posture(self, req: PostureRequest) -> PostureReply:
-        key = keys.perception("posture", self.robot)
-        return self._call("posture", key, req, PostureReply, 300.0)
-
-    def base_face(self, req: BaseFaceRequest) -> BaseFaceReply:
-        key = keys.perception("base_face", self.robot)
-        return self._call("posture", key, req, BaseFaceReply, 60.0)
-
-    def pack(self, req: PackRequest) -> PackReply:
-        return self._call("packing", keys.packing_plan(self.robot), req, PackReply, 60.0)
+        return self.call("perception", keys.perception("tray", self.robot), req, TrayReply, 120.0)
 
     # --- plumbing ------------------------------------------------------------------------
-    def _put(self, key: str, msg) -> None:
-        from services.bus.codec import encode
-
+    def put(self, key: str, msg) -> None:
         self.session.put(key, encode(msg))
 
-    def _call(self, service: str, key: str, req, reply_type, timeout_s: float):
+    def call(self, service: str, key: str, req, reply_type, timeout_s: float):
+        """A request to ``service`` on ``key`` under the step's deadline; an error reply or
+        no answer is a :class:`StepFailed` that names the service."""
         self._check_abort()
         try:
             timeout_s = self._until_deadline(timeout_s)

@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 
 from services.perception.pointcloud import Plane
+from services.skills.motions import top_down_pose
 
 
 class GraspError(ValueError):
@@ -69,17 +70,6 @@ class TopGrasp:
             self.position_m if position_m is None else position_m,
             self.yaw_rad if yaw_rad is None else yaw_rad,
         )
-
-
-def top_down_pose(position_m, yaw_rad: float) -> np.ndarray:
-    """Gripper x (approach) along world -z, y (closing axis) at heading ``yaw_rad``."""
-    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-    y = np.array([c, s, 0.0])
-    x = np.array([0.0, 0.0, -1.0])
-    t = np.eye(4)
-    t[:3, :3] = np.stack([x, y, np.cross(x, y)], axis=1)
-    t[:3, 3] = position_m
-    return t
 
 
 def wrap_half_turn(angle: float) -> float:

@@ -1,116 +1,26 @@
-"""The tidy-up orchestrator as a service: runs the Fig. 3 flow, publishes its events, watches
-the services it depends on.
-
-It has its own liveliness token and health (current object and step). Events go out on
-``keys.task_events(run_id)``. It watches the liveliness tokens of the services the flow
-needs; when one disappears mid-run it notices within the liveliness lease (about a second),
-asks the arm to stop where it is (when the arm is still there), and the flow's next wait
-fails with "service lost" so the run record says what happened.
-"""
+"""The tidy-up orchestrator as a service: a task service (:mod:`services.task.service`) that
+runs the Fig. 3 flow, publishes its events and watches the services the flow needs."""
 
 from __future__ import annotations
 
-import logging
-import threading
-import time
 from collections.abc import Callable
 
-import msgspec
 import numpy as np
-import zenoh
 
-from services.bus import keys
-from services.bus.codec import Message, register
-from services.bus.service import Service
-from services.world.spec import ObjectModel
-from services.skills.client import RobotClient
-from services.task.errors import StepFailed
-from services.tidyup.flow import ObjectOutcome, TaskEvent, TidyupConfig, TidyupRun
+from services.arm.robot_model import FETCH
+from services.task.runner import TaskEvent
+from services.task.service import TaskService
+from services.tidyup.context import ObjectOutcome, TidyupConfig
+from services.tidyup.flow import TidyupRun
 from services.tidyup.site import SiteMap
-
-log = logging.getLogger(__name__)
-
-REQUIRED = ("sim", "arm", "perception", "packing", "posture")
+from services.tidyup.task import TASK
+from services.world.spec import ObjectModel
 
 
-@register
-class TaskEventMsg(Message):
-    """A TaskEvent on the bus (``keys.task_events(run_id)``)."""
-
-    run_id: str
-    object_index: int
-    step: str
-    phase: str
-    sim_time_s: float
-    wall_time_s: float
-    detail: str = ""
-    data: dict[str, float | int | str | bool] = msgspec.field(default_factory=dict)
-
-
-class TidyupService(Service):
+class TidyupService(TaskService):
     def __init__(self, **kwargs) -> None:
-        super().__init__("tidyup", **kwargs)
-        self._current = "idle"
-        self._lost: str | None = None
-        self._alive: set[str] = set()
-        self._watch: zenoh.LivelinessSubscriber | None = None
-        self._lock = threading.Lock()
-        self.robot_client: RobotClient | None = None
+        super().__init__(TASK.name, TASK.required, FETCH, **kwargs)
 
-    def on_start(self) -> None:
-        prefix = keys.alive("x", self.robot).rsplit("/", 1)[0]
-        self._watch = self.session.liveliness().declare_subscriber(
-            f"{prefix}/*", self._on_liveliness, history=True
-        )
-        self.robot_client = RobotClient(self.session, robot=self.robot)
-        self.robot_client.abort_check = self.lost_reason
-
-    def on_stop(self) -> None:
-        if self.robot_client is not None:
-            self.robot_client.close()
-        if self._watch is not None:
-            self._watch.undeclare()
-
-    def health_info(self) -> dict[str, str | int | float | bool]:
-        return {"current": self._current, "lost": self._lost or ""}
-
-    # --- liveliness ------------------------------------------------------------------------
-    def _on_liveliness(self, sample: zenoh.Sample) -> None:
-        name = str(sample.key_expr).rsplit("/", 1)[-1]
-        with self._lock:
-            if sample.kind == zenoh.SampleKind.PUT:
-                self._alive.add(name)
-                return
-            self._alive.discard(name)
-            if name in REQUIRED and self._current != "idle" and self._lost is None:
-                self._lost = name
-        if self._lost == name:
-            log.error("service %s lost during the run", name)
-            if name not in ("arm", "sim") and self.robot_client is not None:
-                threading.Thread(target=self._stop_arm, daemon=True).start()
-
-    def _stop_arm(self) -> None:
-        try:
-            assert self.robot_client is not None
-            self.robot_client.stop_arm(force=True)
-        except StepFailed as exc:
-            log.warning("could not stop the arm: %s", exc.reason)
-
-    def lost_reason(self) -> str | None:
-        return None if self._lost is None else f"service {self._lost!r} lost (liveliness)"
-
-    def missing(self) -> list[str]:
-        with self._lock:
-            return [n for n in REQUIRED if n not in self._alive]
-
-    def wait_for_services(self, timeout_s: float) -> None:
-        deadline = time.monotonic() + timeout_s
-        while self.missing():
-            if time.monotonic() > deadline:
-                raise StepFailed(f"services not on the bus: {', '.join(self.missing())}")
-            time.sleep(0.2)
-
-    # --- a run -----------------------------------------------------------------------------
     def run(
         self,
         run_id: str,
@@ -123,38 +33,14 @@ class TidyupService(Service):
         after_object: Callable[[ObjectOutcome], None] = lambda o: None,
     ) -> list[ObjectOutcome]:
         assert self.robot_client is not None
-        key = keys.task_events(run_id, self.robot)
-
-        def emit(e: TaskEvent) -> None:
-            self._current = f"object {e.object_index}: {e.step.value} {e.phase}"
-            data = {k: v for k, v in e.data.items() if isinstance(v, float | int | str | bool)}
-            self.publish(
-                key,
-                TaskEventMsg(
-                    run_id=run_id,
-                    object_index=e.object_index,
-                    step=e.step.value,
-                    phase=e.phase,
-                    sim_time_s=e.sim_time_s,
-                    wall_time_s=e.wall_time_s,
-                    detail=e.detail,
-                    data=data,
-                ),
+        with self.running():
+            flow = TidyupRun(
+                self.robot_client,
+                site,
+                catalog,
+                config,
+                emit=self.emitter(run_id, on_event),
+                images=images,
+                after_object=after_object,
             )
-            on_event(e)
-
-        self._lost = None
-        self._current = "starting"
-        flow = TidyupRun(
-            self.robot_client,
-            site,
-            catalog,
-            config,
-            emit=emit,
-            images=images,
-            after_object=after_object,
-        )
-        try:
             return flow.run()
-        finally:
-            self._current = "idle"

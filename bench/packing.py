@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from services.packing.algorithm import Placement, plan_placement
+from services.packing import Placement, plan_placement
 from services.packing.baselines import (
     deposit_fixed_point,
     fixed_point_spots_px,

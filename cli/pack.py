@@ -19,20 +19,20 @@ from rich.table import Table
 
 from cli.errors import config_errors, err_console
 from cli.perceive import build_views, tray_name, tray_size
-from services.world.trays import load_trays
 from services.packing import (
     GripperSpec,
     PackingConfig,
     draw_plan,
     fit_tray_transform,
     plan_placement,
+    tray_to_world,
 )
-from services.packing.algorithm import tray_to_world
 from services.perception.config import MaskConfig, TrayConfig
 from services.perception.masks import object_mask
 from services.perception.objects import detect_objects
 from services.perception.tray import TrayNotFound, perceive_tray
 from services.world.spec import load_scene
+from services.world.trays import load_trays
 
 console = Console()
 

@@ -40,7 +40,7 @@ def bench_packing(
 ) -> None:
     """Packing: ms per placement (ours vs direct) and objects placed / area used (vs spyrrow)."""
     from bench import packing as bench
-    from services.packing.algorithm import draw_plan
+    from services.packing import draw_plan
 
     has_spyrrow = importlib.util.find_spec("spyrrow") is not None
     direct = min(direct, placements)

@@ -29,12 +29,12 @@ from services.packing import (
     tray_to_world,
     world_to_tray,
 )
-from services.packing.algorithm import reference_point_px
 from services.packing.baselines import (
     deposit_fixed_point,
     fixed_point_spots_px,
     plan_placement_direct,
 )
+from services.packing.kernels import reference_point_px
 
 EXACT = SearchMode.EXACT
 

@@ -151,7 +151,7 @@ def test_a_footprint_symmetric_about_the_grasp_turns_less_than_a_quarter_turn(pa
             timeout_s=10,
         )
         assert reply.feasible
-        from services.packing.algorithm import fit_tray_transform, tray_to_world
+        from services.packing import fit_tray_transform, tray_to_world
 
         t = fit_tray_transform(TURNED_TRAY, width_mm=370, depth_mm=290)
         planned = tray_to_world(t, reply.x_mm, reply.y_mm, reply.yaw_rad).yaw_rad
@@ -164,7 +164,7 @@ def test_a_footprint_symmetric_about_the_grasp_turns_less_than_a_quarter_turn(pa
 
 
 def test_half_turn_symmetry_is_about_the_given_point() -> None:
-    from services.packing.algorithm import half_turn_symmetric
+    from services.packing.kernels import half_turn_symmetric
 
     box = np.ones((10, 20), bool)
     assert half_turn_symmetric(box, (9.5, 4.5))

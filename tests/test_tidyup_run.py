@@ -16,17 +16,17 @@ from services.bus.config import BusConfig, open_session
 from services.bus.messages import SimTruth, TruthRequest
 from services.bus.rpc import call
 from services.bus.service import Service
-from services.world.trays import load_trays
 from services.evaluator.tidyup import score
 from services.packing.messages import PackReply, PackRequest
 from services.packing.service import PackingService
 from services.perception.service import PerceptionService
 from services.posture.service import PostureService
 from services.sim.host import SimHost, SimHostConfig
-from services.world.spec import SCENES_DIR, load_catalog, load_scene
 from services.tidyup.flow import Step, TidyupConfig
 from services.tidyup.service import TidyupService
 from services.tidyup.site import site_map
+from services.world.spec import SCENES_DIR, load_catalog, load_scene
+from services.world.trays import load_trays
 
 pytestmark = pytest.mark.render
 
@@ -338,7 +338,7 @@ def test_a_placement_blocked_on_the_way_down_is_planned_again_with_a_wider_margi
     (as a placement error of both would, a few mm at a time): the hand is stopped above the
     plan, does not let go, and the flow looks at the tray again and plans with the wider
     margin; the can ends on the tray beside the coffee can, which still stands."""
-    from services.packing.algorithm import fit_tray_transform, tray_to_world
+    from services.packing import fit_tray_transform, tray_to_world
     from services.packing.config import PackingConfig
     from services.packing.service import plan
 

@@ -1,18 +1,5 @@
 """Packing: where on the tray to put an object (tidy-up paper III.E), by FFT non-overlap."""
 
-from services.packing.algorithm import (
-    FootprintKernels,
-    Placement,
-    TrayTransform,
-    WorldPose,
-    build_kernels,
-    detect_symmetry,
-    draw_plan,
-    fit_tray_transform,
-    plan_placement,
-    tray_to_world,
-    world_to_tray,
-)
 from services.packing.config import (
     Corner,
     GripperSpec,
@@ -20,6 +7,16 @@ from services.packing.config import (
     ScoringRule,
     SearchMode,
     Symmetry,
+)
+from services.packing.drawing import draw_plan
+from services.packing.kernels import FootprintKernels, build_kernels, detect_symmetry
+from services.packing.planner import Placement, plan_placement
+from services.packing.tray_frame import (
+    TrayTransform,
+    WorldPose,
+    fit_tray_transform,
+    tray_to_world,
+    world_to_tray,
 )
 
 __all__ = [

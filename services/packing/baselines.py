@@ -18,18 +18,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.packing.algorithm import (
+from services.packing.config import GripperSpec, PackingConfig, ScoringRule
+from services.packing.kernels import (
     FootprintKernels,
     KernelPart,
-    Placement,
     build_kernels,
-    first_verified,
-    infeasible_placement,
-    placement_at,
-    rank_translations,
     reference_point_px,
 )
-from services.packing.config import GripperSpec, PackingConfig, ScoringRule
+from services.packing.planner import Placement, infeasible_placement, placement_at
+from services.packing.search import first_verified, rank_translations
 
 
 @dataclass(kw_only=True, frozen=True)

@@ -12,7 +12,7 @@ from enum import StrEnum
 
 
 class ScoringRule(StrEnum):
-    """How a feasible placement is ranked (higher score is better); see ``algorithm``."""
+    """How a feasible placement is ranked (higher score is better); see ``packing.search``."""
 
     BOTTOM_LEFT = "bottom-left"
     MOST_CONTACT = "most-contact"

@@ -15,15 +15,11 @@ import numpy as np
 
 from services.bus import keys
 from services.bus.service import Service
-from services.packing.algorithm import (
-    dilate_disc,
-    fit_tray_transform,
-    half_turn_symmetric,
-    plan_placement,
-    tray_to_world,
-)
 from services.packing.config import GripperSpec, PackingConfig
+from services.packing.kernels import dilate_disc, half_turn_symmetric
 from services.packing.messages import PackReply, PackRequest
+from services.packing.planner import plan_placement
+from services.packing.tray_frame import fit_tray_transform, tray_to_world
 
 
 def plan(request: PackRequest, config: PackingConfig) -> PackReply:

@@ -19,13 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.packing.config import GripperSpec, PackingConfig, ScoringRule
-from services.packing.kernels import (
-    FootprintKernels,
-    KernelPart,
-    build_kernels,
-    reference_point_px,
-)
-from services.packing.planner import Placement, infeasible_placement, placement_at
+from services.packing.kernels import FootprintKernels, KernelPart, reference_point_px
+from services.packing.planner import Placement, plan_with
 from services.packing.search import first_verified, rank_translations
 
 
@@ -144,19 +139,13 @@ def plan_placement_direct(
     config: PackingConfig = PackingConfig(),
 ) -> Placement:
     """``plan_placement`` with the direct (non-FFT) search over the same rotations."""
-    free = np.asarray(free_mask, bool)
-    high = None if high_mask is None else np.asarray(high_mask, bool)
-    kernels = build_kernels(
+    return plan_with(
+        direct_search,
+        free_mask,
         object_mask,
         grasp_px=grasp_px,
         grasp_axis_rad=grasp_axis_rad,
         gripper=gripper,
+        high_mask=high_mask,
         config=config,
-    )
-    found = direct_search(~free, kernels, config, high)
-    if found is None:
-        return infeasible_placement(free, kernels, gripper, config, high)
-    score, rotation, row, col = found
-    return placement_at(
-        kernels, rotation, row, col, free.shape, score=score, mm_per_px=config.mm_per_px
     )

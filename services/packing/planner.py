@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import cv2
@@ -38,6 +39,14 @@ class Placement:
     clearance: np.ndarray | None  # bool (H, W): the gripper band's cells inside the tray
 
 
+# A search of the kernels' placements on the occupied cells: (occupied, kernels, config, high)
+# to the best verified (score, rotation index, row, col), or None (``search_placement``).
+PlacementSearch = Callable[
+    [np.ndarray, FootprintKernels, PackingConfig, np.ndarray | None],
+    tuple[float, int, int, int] | None,
+]
+
+
 def plan_placement(
     free_mask: np.ndarray,
     object_mask: np.ndarray,
@@ -53,6 +62,31 @@ def plan_placement(
     ``high_mask`` (bool, the tray's shape): cells taken by objects taller than the palm's
     lower face at touch-down; the gripper's palm must miss them (needs a palm in ``gripper``).
     """
+    return plan_with(
+        search_placement,
+        free_mask,
+        object_mask,
+        grasp_px=grasp_px,
+        grasp_axis_rad=grasp_axis_rad,
+        gripper=gripper,
+        high_mask=high_mask,
+        config=config,
+    )
+
+
+def plan_with(
+    search: PlacementSearch,
+    free_mask: np.ndarray,
+    object_mask: np.ndarray,
+    *,
+    grasp_px: tuple[float, float] | None = None,
+    grasp_axis_rad: float = 0.0,
+    gripper: GripperSpec | None = None,
+    high_mask: np.ndarray | None = None,
+    config: PackingConfig = PackingConfig(),
+) -> Placement:
+    """``plan_placement`` with ``search`` finding the placement: the masks checked, the kernels
+    built, and what ``search`` found (or why nothing fits) as a ``Placement``."""
     free = as_mask(free_mask, "free_mask")
     high = None if high_mask is None else as_mask(high_mask, "high_mask")
     kernels = build_kernels(
@@ -62,7 +96,7 @@ def plan_placement(
         gripper=gripper,
         config=config,
     )
-    found = search_placement(~free, kernels, config, high)
+    found = search(~free, kernels, config, high)
     if found is None:
         return infeasible_placement(free, kernels, gripper, config, high)
     score, rotation, row, col = found

@@ -20,34 +20,24 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import ConvexHull
 
-from services.common.geometry import rot_z, rpy_to_matrix
-from services.world.trays import TraySize, load_trays
+from services.common.geometry import rot_z
 from services.perception.masks import TopDownMask, grid_around
 from services.perception.tray import TrayState, tray_grid
-from services.world.spec import ObjectModel, Part, Shape
 from services.sim.world import World
+from services.world.geometry import part_points
+from services.world.spec import ObjectModel
+from services.world.trays import TraySize, load_trays
 
 RIM_POINTS = 360  # cylinder rims: the polygon's area is within 0.005% of the circle's
 
 
 # --- geometry of the truth -----------------------------------------------------------------
-def _part_hull_points(part: Part) -> np.ndarray:
-    if part.shape is Shape.BOX:
-        h = np.asarray(part.size_m) / 2
-        pts = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * h
-    else:
-        a = np.linspace(0, 2 * np.pi, RIM_POINTS, endpoint=False)
-        ring = np.stack([np.cos(a), np.sin(a)], 1) * part.radius_m
-        hz = part.height_m / 2
-        pts = np.concatenate([np.c_[ring, np.full(len(a), -hz)], np.c_[ring, np.full(len(a), hz)]])
-    return pts @ rpy_to_matrix(np.deg2rad(part.rpy_deg)).T + np.asarray(part.xyz_m)
-
-
 def footprint_polygons(model: ObjectModel, object_to_world: np.ndarray) -> list[np.ndarray]:
     """Convex polygons [K, 2] (world x, y, counter-clockwise), one per part, of the footprint."""
     polygons = []
     for part in model.parts:
-        xy = (_part_hull_points(part) @ object_to_world[:3, :3].T + object_to_world[:3, 3])[:, :2]
+        hull = part_points(part, RIM_POINTS)
+        xy = (hull @ object_to_world[:3, :3].T + object_to_world[:3, 3])[:, :2]
         polygons.append(xy[ConvexHull(xy).vertices])
     return polygons
 

@@ -10,8 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.common.geometry import rot_x, rot_y, rot_z, rpy_to_matrix
-from services.world.spec import Category, ObjectModel, Part, Posture, Scene, Shape
+from services.common.geometry import rot_x, rot_y, rot_z
+from services.world.geometry import part_points
+from services.world.spec import Category, ObjectModel, Posture, Scene
 
 NON_DEFAULT_CHOICES = {
     # A can or box upside down looks (and rests) like its default posture: only lying counts.
@@ -41,20 +42,6 @@ def posture_rotation(posture: Posture, yaw_rad: float) -> np.ndarray:
         Posture.UPSIDE_DOWN: rot_x(np.pi),
     }[posture]
     return rot_z(yaw_rad) @ tilt
-
-
-def part_points(part: Part, n: int = 24) -> np.ndarray:
-    """Points on a part's hull in the object frame (box corners, cylinder rim circles)."""
-    if part.shape is Shape.BOX:
-        h = np.asarray(part.size_m) / 2
-        pts = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * h
-    else:
-        a = np.linspace(0, 2 * np.pi, n, endpoint=False)
-        ring = np.stack([np.cos(a), np.sin(a)], 1) * part.radius_m
-        hz = part.height_m / 2
-        pts = np.concatenate([np.c_[ring, np.full(n, -hz)], np.c_[ring, np.full(n, hz)]])
-    r = rpy_to_matrix(np.deg2rad(part.rpy_deg))
-    return pts @ r.T + np.asarray(part.xyz_m)
 
 
 def model_points(model: ObjectModel) -> np.ndarray:

@@ -21,12 +21,12 @@ from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
-from services.world.trays import load_trays
 from services.perception.config import MaskConfig, TrayConfig
 from services.perception.masks import object_mask
 from services.perception.objects import detect_objects
 from services.perception.tray import TrayNotFound, perceive_tray
 from services.world.spec import ObjectPlacement, Pose2D, Posture, Scene, load_scene
+from services.world.trays import load_trays
 
 if TYPE_CHECKING:
     from cli.perceive import Views

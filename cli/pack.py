@@ -25,8 +25,8 @@ from services.packing import (
     draw_plan,
     fit_tray_transform,
     plan_placement,
+    tray_to_world,
 )
-from services.packing.algorithm import tray_to_world
 from services.perception.config import MaskConfig, TrayConfig
 from services.perception.masks import object_mask
 from services.perception.objects import detect_objects

@@ -338,7 +338,7 @@ def test_a_placement_blocked_on_the_way_down_is_planned_again_with_a_wider_margi
     (as a placement error of both would, a few mm at a time): the hand is stopped above the
     plan, does not let go, and the flow looks at the tray again and plans with the wider
     margin; the can ends on the tray beside the coffee can, which still stands."""
-    from services.packing.algorithm import fit_tray_transform, tray_to_world
+    from services.packing import fit_tray_transform, tray_to_world
     from services.packing.config import PackingConfig
     from services.packing.service import plan
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import typer
 
+from bench.kinematics import kinematics as bench_kinematics
 from bench.perception import bench_perception
 from bench.posture import posture as bench_posture
 from cli import (
@@ -60,6 +61,7 @@ app.add_typer(run.app, name="run", help="Run a task end to end in the sim (score
 bench.app.command("packing")(pack_bench.bench_packing)
 bench.app.command("posture")(bench_posture)
 bench.app.command("perception")(bench_perception)
+bench.app.command("kinematics")(bench_kinematics)
 app.add_typer(bench.app, name="bench", help="Benchmarks that print figures.")
 app.command("status")(status.status)
 app.command("up")(up.up)

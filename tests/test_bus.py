@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import queue
@@ -37,7 +38,15 @@ from services.bus.config import (
     from_cli,
     open_session,
 )
-from services.bus.messages import Ack, Header, Health, HealthRequest, JointTargets, LidarScan
+from services.bus.messages import (
+    Ack,
+    ErrorReply,
+    Header,
+    Health,
+    HealthRequest,
+    JointTargets,
+    LidarScan,
+)
 from services.bus.service import Service
 
 REPO = Path(__file__).resolve().parents[1]
@@ -278,10 +287,57 @@ def test_call_returns_reply(service: Service, bus_session: zenoh.Session) -> Non
     assert reply == Ack(detail="2")
 
 
-def test_call_without_server_raises_unavailable(bus_session: zenoh.Session) -> None:
+def test_call_without_server_raises_unavailable_at_once(bus_session: zenoh.Session) -> None:
+    start = time.monotonic()
     with pytest.raises(rpc.RpcUnavailable) as info:
-        rpc.call(bus_session, KEY, HealthRequest(), Health, timeout_s=1)
+        rpc.call(bus_session, KEY, HealthRequest(), Health, timeout_s=10)
+    assert time.monotonic() - start < 1.0
     assert info.value.code == "unavailable"
+
+
+def test_call_through_a_router_without_server_raises_unavailable_at_once(
+    router_endpoint: str,
+) -> None:
+    caller = open_session(BusConfig(mode="client", connect=[router_endpoint]))
+    server = open_session(BusConfig(mode="client", connect=[router_endpoint]))
+    try:
+        rpc.serve(server, "stowbot/test/other", HealthRequest, lambda _: Ack())
+        start = time.monotonic()
+        with pytest.raises(rpc.RpcUnavailable):
+            rpc.call(caller, KEY, HealthRequest(), Health, timeout_s=10)
+        assert time.monotonic() - start < 1.0
+    finally:
+        server.close()
+        caller.close()
+
+
+def test_call_to_a_server_that_drops_the_query_raises_unavailable(
+    bus_session: zenoh.Session,
+) -> None:
+    queryable = bus_session.declare_queryable(KEY, lambda _query: None)
+    start = time.monotonic()
+    with pytest.raises(rpc.RpcUnavailable):
+        rpc.call(bus_session, KEY, HealthRequest(), Health, timeout_s=10)
+    assert time.monotonic() - start < 1.0
+    queryable.undeclare()
+
+
+def test_call_serves_a_key_declared_after_a_failed_call(
+    service: Service, bus_session: zenoh.Session
+) -> None:
+    with pytest.raises(rpc.RpcUnavailable):
+        rpc.call(bus_session, KEY, JointTargets(names=[], positions=[]), Ack)
+    service.serve(KEY, JointTargets, count_names)
+    assert rpc.call(bus_session, KEY, JointTargets(names=["a"], positions=[0]), Ack).detail == "1"
+
+
+def test_call_on_a_closed_session_raises() -> None:
+    session = open_session(BusConfig())
+    rpc.serve(session, KEY, HealthRequest, lambda _: Ack())
+    assert rpc.call(session, KEY, HealthRequest(), Ack) == Ack()
+    session.close()
+    with pytest.raises(zenoh.ZError, match="closed"):
+        rpc.call(session, KEY, HealthRequest(), Ack)
 
 
 def test_call_times_out_when_no_reply_comes(service: Service, bus_session: zenoh.Session) -> None:
@@ -322,12 +378,79 @@ def test_error_reply_is_raised_as_rpc_error(
     assert service.stats.decode_errors == (code == "bad_request")
 
 
+def test_error_reply_travels_with_the_stowbot_encoding(
+    service: Service, bus_session: zenoh.Session
+) -> None:
+    service.serve(KEY, JointTargets, _raise_busy)
+    (reply,) = bus_session.get(KEY, payload=codec.encode(JointTargets(names=[], positions=[])))
+    assert reply.ok is None
+    assert reply.err.encoding == rpc.ERROR_ENCODING
+
+
+def _foreign_error(encoding: str, payload: bytes) -> Callable[[zenoh.Query], None]:
+    def on_query(query: zenoh.Query) -> None:
+        query.reply_err(payload, encoding=zenoh.Encoding(encoding))
+
+    return on_query
+
+
+@pytest.mark.parametrize(
+    "encoding, payload, expected",
+    [
+        ("zenoh/string", b"no such thing", rpc.RpcError("remote", "no such thing")),
+        # The bytes Zenoh's own timeout carries, but sent by a queryable: not a timeout.
+        ("zenoh/bytes", b"Timeout", rpc.RpcError("remote", "Timeout")),
+        # An ErrorReply's bytes without the stowbot encoding are not decoded.
+        ("zenoh/bytes", codec.encode(ErrorReply(code="busy", message="x")), None),
+    ],
+    ids=["text", "timeout-lookalike", "unmarked-error-reply"],
+)
+def test_foreign_error_reply_raises_remote(
+    bus_session: zenoh.Session, encoding: str, payload: bytes, expected: rpc.RpcError | None
+) -> None:
+    queryable = bus_session.declare_queryable(KEY, _foreign_error(encoding, payload))
+    with pytest.raises(rpc.RpcError) as info:
+        rpc.call(bus_session, KEY, HealthRequest(), Ack)
+    queryable.undeclare()
+    assert type(info.value) is rpc.RpcError
+    assert info.value.code == "remote"
+    if expected is not None:
+        assert info.value.message == expected.message
+
+
+def test_undecodable_error_reply_raises_decode_error(bus_session: zenoh.Session) -> None:
+    queryable = bus_session.declare_queryable(
+        KEY, _foreign_error(str(rpc.ERROR_ENCODING), b"\xc1 junk")
+    )
+    with pytest.raises(DecodeError, match=f"error reply on {KEY}"):
+        rpc.call(bus_session, KEY, HealthRequest(), Ack)
+    queryable.undeclare()
+
+
 def test_reply_of_wrong_type_raises_decode_error(
     service: Service, bus_session: zenoh.Session
 ) -> None:
     service.serve(KEY, JointTargets, count_names)
     with pytest.raises(DecodeError, match=KEY):
         rpc.call(bus_session, KEY, JointTargets(names=[], positions=[]), Health)
+
+
+@contextlib.contextmanager
+def polling(server: rpc.QueuedServer) -> Iterator[threading.Thread]:
+    """Poll ``server`` every 5 ms in an owner thread while the block runs."""
+    stop = threading.Event()
+
+    def owner_loop() -> None:
+        while not stop.wait(0.005):
+            server.poll()
+
+    poller = threading.Thread(target=owner_loop)
+    poller.start()
+    try:
+        yield poller
+    finally:
+        stop.set()
+        poller.join()
 
 
 def test_queued_server_answers_in_the_polling_thread(
@@ -340,21 +463,23 @@ def test_queued_server_answers_in_the_polling_thread(
         return count_names(request)
 
     server = service.serve_queued(KEY, JointTargets, handler)
-    stop = threading.Event()
-
-    def owner_loop() -> None:
-        while not stop.wait(0.005):
-            server.poll()
-
-    poller = threading.Thread(target=owner_loop)
-    poller.start()
-    try:
+    with polling(server) as poller:
         reply = rpc.call(bus_session, KEY, JointTargets(names=["a"], positions=[0]), Ack)
-    finally:
-        stop.set()
-        poller.join()
     assert reply == Ack(detail="1")
     assert answered_in == [poller.ident]
+
+
+def test_queued_server_counts_and_answers_a_malformed_request(
+    service: Service, bus_session: zenoh.Session
+) -> None:
+    server = service.serve_queued(KEY, JointTargets, count_names)
+    with polling(server), pytest.raises(rpc.RpcError) as info:
+        rpc.call(bus_session, KEY, Ack(), Ack)
+    assert info.value.code == "bad_request"
+    assert service.stats.decode_errors == 1
+    with polling(server):
+        reply = rpc.call(bus_session, KEY, JointTargets(names=["a"], positions=[0]), Ack)
+    assert reply == Ack(detail="1")
 
 
 # --- service lifecycle --------------------------------------------------------------------

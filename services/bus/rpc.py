@@ -2,9 +2,16 @@
 
 A server decodes the query's payload as the request type and answers with the handler's
 message. Failures travel on Zenoh's error channel (``query.reply_err``) as an
-:class:`ErrorReply`: ``bad_request`` for a payload that does not decode, ``internal`` for a
-handler that raised, or whatever code a handler's :class:`RpcError` names. :func:`call`
-turns them back into exceptions.
+:class:`ErrorReply` tagged with :data:`ERROR_ENCODING`: ``bad_request`` for a payload that
+does not decode, ``internal`` for a handler that raised, or whatever code a handler's
+:class:`RpcError` names. :func:`call` turns them back into exceptions.
+
+What Zenoh 1.10 itself gives a caller (measured, in-process and through a router): a get that
+no queryable matches, or whose queryable drops the query unanswered, ends at once with no
+reply (:class:`RpcUnavailable`); one that is not answered in time ends at the timeout with a
+single error reply that Zenoh makes itself, ``"Timeout"`` in ``zenoh/string`` with no replier
+(:class:`RpcTimeout`). :func:`call` sends through a :class:`zenoh.Querier` declared once per
+session, key and timeout.
 
 :func:`serve` answers in Zenoh's callback thread. :class:`QueuedServer` keeps queries in a
 FIFO until its owner calls :meth:`QueuedServer.poll` (the sim host answers from its physics
@@ -16,6 +23,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from typing import Generic, TypeVar
 
@@ -30,6 +38,10 @@ log = logging.getLogger(__name__)
 Req = TypeVar("Req", bound=Message)
 Rep = TypeVar("Rep", bound=Message)
 Handler = Callable[[Req], Message]
+
+ERROR_ENCODING = zenoh.Encoding("application/msgpack").with_schema("stowbot/ErrorReply")
+"""The encoding of a stowbot error reply; any other error reply was not sent by :func:`serve`."""
+_ZENOH_TIMEOUT = (zenoh.Encoding.ZENOH_STRING, b"Timeout")  # the error reply Zenoh makes
 
 
 class RpcError(Exception):
@@ -153,13 +165,52 @@ def call(
 ) -> Rep:
     """Send ``request`` to the queryable on ``key`` and return its reply.
 
-    Raises :class:`RpcTimeout`, :class:`RpcUnavailable`, :class:`RpcError` (an ErrorReply)
-    or :class:`DecodeError` (a reply that is not a ``reply_type``).
+    Raises :class:`RpcTimeout`, :class:`RpcUnavailable`, :class:`RpcError` (an ErrorReply,
+    or another application's error reply as code ``remote``) or :class:`DecodeError` (a reply
+    that is not a ``reply_type``, or an error reply that is not an ErrorReply).
     """
-    replies = session.get(key, payload=codec.encode(request), timeout=timeout_s)
-    for reply in replies:
+    querier = _queriers.get(session, key, timeout_s)
+    for reply in querier.get(payload=codec.encode(request)):
         return _unwrap(reply, key, reply_type, timeout_s)
     raise RpcUnavailable(key)
+
+
+class _Queriers:
+    """Queriers declared on first use, per session and (key, timeout); the least recently used
+    go beyond ``per_session`` keys, and a closed session's go on the next declaration."""
+
+    def __init__(self, per_session: int = 256) -> None:
+        self._per_session = per_session
+        # id(session) -> (session, queriers); a Session cannot be weakly referenced, so the
+        # entry holds it until it is seen closed.
+        self._by_session: dict[
+            int, tuple[zenoh.Session, OrderedDict[tuple[str, float], zenoh.Querier]]
+        ] = {}
+        self._lock = threading.Lock()
+
+    def get(self, session: zenoh.Session, key: str, timeout_s: float) -> zenoh.Querier:
+        with self._lock:
+            entry = self._by_session.get(id(session))
+            if entry is not None and entry[0] is session:
+                querier = entry[1].get((key, timeout_s))
+                if querier is not None:
+                    entry[1].move_to_end((key, timeout_s))
+                    return querier
+            self._forget_closed()
+            querier = session.declare_querier(key, timeout=timeout_s)  # ZError once closed
+            entry = self._by_session.setdefault(id(session), (session, OrderedDict()))
+            entry[1][(key, timeout_s)] = querier
+            if len(entry[1]) > self._per_session:
+                entry[1].popitem(last=False)[1].undeclare()
+            return querier
+
+    def _forget_closed(self) -> None:
+        for sid, (session, _) in list(self._by_session.items()):
+            if session.is_closed():  # its queriers went with it
+                del self._by_session[sid]
+
+
+_queriers = _Queriers()
 
 
 def _unwrap(reply: zenoh.Reply, key: str, reply_type: type[Rep], timeout_s: float) -> Rep:
@@ -169,15 +220,17 @@ def _unwrap(reply: zenoh.Reply, key: str, reply_type: type[Rep], timeout_s: floa
             return codec.decode(sample.payload.to_bytes(), reply_type)
         except DecodeError as exc:
             raise DecodeError(f"reply on {key}: {exc}") from exc
-    data = reply.err.payload.to_bytes()
-    try:
-        err = codec.decode(data, ErrorReply)
-    except DecodeError:
-        text = data.decode("utf-8", "replace")
-        if text == "Timeout":  # what Zenoh itself answers when the query times out
-            raise RpcTimeout(key, timeout_s) from None
-        raise RpcError("remote", text, key=key) from None
-    raise RpcError(err.code, err.message, key=key)
+    error = reply.err
+    data = error.payload.to_bytes()
+    if error.encoding == ERROR_ENCODING:
+        try:
+            err = codec.decode(data, ErrorReply)
+        except DecodeError as exc:
+            raise DecodeError(f"error reply on {key}: {exc}") from exc
+        raise RpcError(err.code, err.message, key=key)
+    if (error.encoding, data) == _ZENOH_TIMEOUT:
+        raise RpcTimeout(key, timeout_s)
+    raise RpcError("remote", data.decode("utf-8", "replace"), key=key)
 
 
 def _answer(
@@ -213,7 +266,7 @@ def _reply(query: zenoh.Query, key: str, answer: Message, stats: Stats | None) -
     payload = codec.encode(answer)
     try:
         if isinstance(answer, ErrorReply):
-            query.reply_err(payload)
+            query.reply_err(payload, encoding=ERROR_ENCODING)
         else:
             # A concrete served key is the reply key; a wildcard one answers on the query's.
             query.reply(key if "*" not in key else query.key_expr, payload)

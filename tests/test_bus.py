@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import os
 import queue
@@ -47,6 +48,7 @@ from services.bus.messages import (
     JointTargets,
     LidarScan,
 )
+from services.bus.sensor import SensorService
 from services.bus.service import Service
 
 REPO = Path(__file__).resolve().parents[1]
@@ -563,6 +565,53 @@ def test_run_forever_stops_cleanly_on_signal(router_endpoint: str, sig: signal.S
         proc.kill()
         sub.undeclare()
         observer.close()
+
+
+# --- sensor service -----------------------------------------------------------------------
+@dataclasses.dataclass
+class FakeSpec:
+    name: str = "front"
+    rate_hz: float = 10.0
+
+
+@dataclasses.dataclass
+class FakeDriver:
+    spec: FakeSpec = dataclasses.field(default_factory=FakeSpec)
+
+
+class FakeSensor(SensorService[FakeDriver]):
+    kind = "fake"
+
+    def data_key(self) -> str:
+        return f"stowbot/test/fake/{self.driver.spec.name}"
+
+    def reading(self, stamp_s: float) -> Header:
+        self._read(lambda: None)
+        return Header(stamp_s=stamp_s, seq=self._seq)
+
+
+def test_sensor_service_publishes_at_its_rate_in_sim_time(bus_session: zenoh.Session) -> None:
+    got: queue.Queue[Header] = queue.Queue()
+    with FakeSensor(FakeDriver(), robot="r1", session=bus_session) as sensor:
+        assert (sensor.name, sensor.robot) == ("fake-front", "r1")
+        sub = bus_session.declare_subscriber(
+            sensor.data_key(), lambda s: got.put(codec.decode(s.payload.to_bytes(), Header))
+        )
+        for step in range(31):  # 0.3 s of sim time in 10 ms steps at 10 Hz
+            sensor.tick(step * 0.01)
+        sensor.reset_schedule()
+        sensor.tick(0.0)
+        sensor.driver.spec.rate_hz = 0.0  # a rate of 0 never publishes
+        sensor.tick(10.0)
+        assert wait_for(lambda: got.qsize() == 5)
+        sub.undeclare()
+    assert [(h.stamp_s, h.seq) for h in [got.get() for _ in range(5)]] == [
+        (0.0, 1),
+        (0.1, 2),
+        (0.2, 3),
+        (0.3, 4),
+        (0.0, 5),
+    ]
 
 
 # --- CLI ----------------------------------------------------------------------------------

@@ -21,12 +21,12 @@ from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
-from services.common.trays import load_trays
+from services.world.trays import load_trays
 from services.perception.config import MaskConfig, TrayConfig
 from services.perception.masks import object_mask
 from services.perception.objects import detect_objects
 from services.perception.tray import TrayNotFound, perceive_tray
-from services.sim.spec import ObjectPlacement, Pose2D, Posture, Scene, load_scene
+from services.world.spec import ObjectPlacement, Pose2D, Posture, Scene, load_scene
 
 if TYPE_CHECKING:
     from cli.perceive import Views
@@ -67,7 +67,7 @@ def tray_objects_for_seed(spec: Scene, seed: int, types: list[str], tries: int =
     whole draws are repeated until every footprint circle fits the tray clear of the others."""
     from services.common.geometry import rot_z
     from services.sim.layout import footprint_radius_m
-    from services.sim.spec import FurnitureKind, load_catalog
+    from services.world.spec import FurnitureKind, load_catalog
 
     catalog = load_catalog().objects
     trays = {f.name: load_trays()[f.tray] for f in spec.furniture if f.kind is FurnitureKind.TRAY}
@@ -200,7 +200,7 @@ def bench_perception(
 ) -> PerceptionFigures:
     """Perception accuracy: tray corners, object masks and the tray mask over seeded scenes."""
     from cli.perceive import build_views, head_camera
-    from services.sim.spec import load_catalog
+    from services.world.spec import load_catalog
 
     base = load_scene(scene)
     types = [t.strip() for t in tray_objects.split(",") if t.strip()]

@@ -37,7 +37,7 @@ from services.posture.shape import (
     model_surface,
 )
 from services.sim.layout import NON_DEFAULT_CHOICES
-from services.sim.spec import ObjectModel, Posture, Scene, load_catalog, load_scene
+from services.world.spec import ObjectModel, Posture, Scene, load_catalog, load_scene
 
 TARGET_VERIFIER = 0.96
 TARGET_BASE_FACE = 0.98

@@ -19,7 +19,7 @@ from rich.table import Table
 
 from cli.errors import config_errors, err_console
 from cli.perceive import build_views, tray_name, tray_size
-from services.common.trays import load_trays
+from services.world.trays import load_trays
 from services.packing import (
     GripperSpec,
     PackingConfig,
@@ -32,7 +32,7 @@ from services.perception.config import MaskConfig, TrayConfig
 from services.perception.masks import object_mask
 from services.perception.objects import detect_objects
 from services.perception.tray import TrayNotFound, perceive_tray
-from services.sim.spec import load_scene
+from services.world.spec import load_scene
 
 console = Console()
 

@@ -21,12 +21,12 @@ from rich.console import Console
 from rich.table import Table
 
 from cli.errors import config_errors, err_console
-from services.common.trays import TraySize, load_trays
+from services.world.trays import TraySize, load_trays
 from services.perception.config import MaskConfig, TrayConfig
 from services.perception.masks import TopDownMask, dot_mask, object_mask
 from services.perception.objects import DetectedObject, detect_objects
 from services.perception.tray import CORNER_NAMES, TrayNotFound, TrayState, perceive_tray
-from services.sim.spec import CameraSpec, FurnitureKind, Scene, load_scene
+from services.world.spec import CameraSpec, FurnitureKind, Scene, load_scene
 
 if TYPE_CHECKING:  # sapien loads slowly: the sim is imported when a command needs it
     from services.camera.driver import RGBD, CameraDriver

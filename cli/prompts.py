@@ -53,7 +53,7 @@ from services.posture.prompts import (
     with_selected,
 )
 from services.posture.verdict import VerifierResult
-from services.sim.spec import (
+from services.world.spec import (
     Catalog,
     Category,
     ObjectPlacement,

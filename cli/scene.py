@@ -10,7 +10,7 @@ from rich.table import Table
 
 from cli.errors import config_errors
 from services.common.yamlio import ConfigError, load_typed
-from services.sim.spec import Scene, list_scenes, load_scene
+from services.world.spec import Scene, list_scenes, load_scene
 
 app = typer.Typer(no_args_is_help=True)
 console = Console()

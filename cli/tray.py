@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.table import Table
 
 from cli.errors import config_errors, err_console
-from services.common.trays import (
+from services.world.trays import (
     TRAYS_ENV,
     TraySize,
     check_tray_name,
@@ -24,7 +24,7 @@ from services.common.trays import (
     save_trays,
     trays_path,
 )
-from services.sim.spec import list_scenes
+from services.world.spec import list_scenes
 
 app = typer.Typer(no_args_is_help=True)
 console = Console()

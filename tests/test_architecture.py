@@ -42,7 +42,7 @@ def test_service_does_not_touch_the_simulator(package: Path) -> None:
             )
         }
         # The scene *schema* (object catalog, categories) is configuration, not ground truth.
-        bad.discard("services.sim.spec")
+        bad.discard("services.world.spec")
         assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"
 
 

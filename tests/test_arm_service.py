@@ -40,7 +40,7 @@ def _pose(xyz) -> NDArray:
 
 
 def test_fk_matches_the_simulated_robot() -> None:
-    from services.sim.spec import load_scene
+    from services.world.spec import load_scene
     from services.sim.world import build_world
 
     world = build_world(load_scene("home_tidyup"))

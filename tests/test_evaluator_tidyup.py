@@ -8,10 +8,10 @@ import numpy as np
 
 from services.bus.messages import SimTruth, TrueFurniture, TrueObject
 from services.common.geometry import rpy_to_matrix
-from services.common.trays import load_trays
+from services.world.trays import load_trays
 from services.evaluator.tidyup import fell, score
 from services.posture.shape import model_surface
-from services.sim.spec import load_catalog
+from services.world.spec import load_catalog
 
 CATALOG = load_catalog().objects
 SIZES = load_trays()

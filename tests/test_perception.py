@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from services.common.geometry import rot_x
-from services.common.trays import load_trays
+from services.world.trays import load_trays
 from services.perception.config import DetectionConfig, MaskConfig
 from services.perception.masks import TopDownMask, object_mask
 from services.perception.objects import cluster_masks, detect_objects
@@ -136,7 +136,7 @@ def test_touching_objects_split_by_colour(right_rgb, parts) -> None:
 @pytest.fixture(scope="module")
 def tidyup_views():
     from cli.perceive import build_views
-    from services.sim.spec import load_scene
+    from services.world.spec import load_scene
 
     return build_views(load_scene("home_tidyup"), 0, WIDTH_PX)
 
@@ -144,7 +144,7 @@ def tidyup_views():
 @pytest.fixture(scope="module")
 def occupied_views(tidyup_views):  # built while tidyup's world lives: the renderer stays up
     from cli.perceive import build_views
-    from services.sim.spec import load_scene
+    from services.world.spec import load_scene
 
     return build_views(load_scene("home_tidyup_tray_occupied"), 0, WIDTH_PX)
 

@@ -12,7 +12,7 @@ from services.evaluator.perception import true_tray
 from services.perception.messages import ObjectsReply, ObjectsRequest, TrayReply, TrayRequest
 from services.perception.service import PerceptionService
 from services.sim.host import SimHost, SimHostConfig
-from services.sim.spec import SCENES_DIR
+from services.world.spec import SCENES_DIR
 
 pytestmark = pytest.mark.render
 

@@ -40,7 +40,7 @@ from services.posture.prompts import (
 from services.posture.service import PostureService
 from services.posture.shape import default_height_m, facing, model_surface
 from services.posture.verdict import VerifierResult
-from services.sim.spec import Category, load_catalog
+from services.world.spec import Category, load_catalog
 
 CATALOG = load_catalog()
 FLOOR = Plane(normal=np.array([0.0, 0.0, 1.0]), offset_m=0.0)

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from services.common.yamlio import ConfigError
-from services.sim.spec import list_scenes, load_catalog, load_scene
+from services.world.spec import list_scenes, load_catalog, load_scene
 
 
 @pytest.mark.parametrize("path", list_scenes(), ids=lambda p: p.stem)

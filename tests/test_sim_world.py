@@ -12,7 +12,7 @@ import pytest
 
 from services.camera.driver import CameraDriver
 from services.lidar.driver import LidarDriver
-from services.sim.spec import Posture, load_scene
+from services.world.spec import Posture, load_scene
 from services.sim.world import build_world, settle
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from services.arm.kinematics import Chain, PathFailure, solve_ik, solve_path
 from services.arm.robot_model import FETCH
-from services.sim.spec import load_scene
+from services.world.spec import load_scene
 from services.tidyup.flow import CARRY_OFFSET_M, SET_DOWN_SPOTS_M, TidyupConfig
 from services.tidyup.grasp import top_down_pose
 from services.tidyup.site import site_map

@@ -10,7 +10,7 @@ import typer
 from typer.testing import CliRunner
 
 from cli import tray
-from services.common.trays import TRAYS_PATH, TraySize, load_trays
+from services.world.trays import TRAYS_PATH, TraySize, load_trays
 
 app = typer.Typer()
 app.add_typer(tray.app, name="tray")

@@ -13,7 +13,7 @@ import numpy as np
 import sapien
 
 from services.common.geometry import look_at, matrix_to_quat_wxyz, rpy_to_matrix
-from services.sim.spec import CameraSpec
+from services.world.spec import CameraSpec
 from services.sim.world import World
 
 

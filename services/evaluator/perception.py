@@ -21,10 +21,10 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial import ConvexHull
 
 from services.common.geometry import rot_z, rpy_to_matrix
-from services.common.trays import TraySize, load_trays
+from services.world.trays import TraySize, load_trays
 from services.perception.masks import TopDownMask, grid_around
 from services.perception.tray import TrayState, tray_grid
-from services.sim.spec import ObjectModel, Part, Shape
+from services.world.spec import ObjectModel, Part, Shape
 from services.sim.world import World
 
 RIM_POINTS = 360  # cylinder rims: the polygon's area is within 0.005% of the circle's

@@ -18,9 +18,9 @@ import cv2
 import numpy as np
 
 from services.bus.messages import SimTruth, TrueFurniture, TrueObject
-from services.common.trays import TraySize
+from services.world.trays import TraySize
 from services.posture.shape import UPSIDE_DOWN_LOOKS_DEFAULT, model_surface
-from services.sim.spec import ObjectModel
+from services.world.spec import ObjectModel
 
 
 @dataclass(kw_only=True, frozen=True)

@@ -10,7 +10,7 @@ import numpy as np
 import sapien
 
 from services.common.geometry import matrix_to_quat_wxyz, quat_wxyz_to_matrix, rpy_to_matrix
-from services.sim.spec import LidarSpec
+from services.world.spec import LidarSpec
 from services.sim.world import World
 
 _MARCH_STEP_M = 0.01

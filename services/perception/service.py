@@ -18,7 +18,7 @@ from services.bus.codec import NDArray
 from services.bus.messages import CaptureRequest, RGBDFrame
 from services.bus.rpc import RpcError, call
 from services.bus.service import Service
-from services.common.trays import load_trays
+from services.world.trays import load_trays
 from services.perception.config import MaskConfig, TrayConfig
 from services.perception.masks import object_mask
 from services.perception.messages import (

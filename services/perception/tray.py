@@ -56,7 +56,7 @@ import cv2
 import numpy as np
 from scipy.optimize import least_squares
 
-from services.common.trays import TraySize
+from services.world.trays import TraySize
 from services.perception.config import TrayConfig, TraySegmentationConfig
 from services.perception.masks import TopDownMask, fill_points, point_spacing_mm
 from services.perception.pointcloud import (

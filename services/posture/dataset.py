@@ -20,7 +20,7 @@ import numpy as np
 from services.common.yamlio import ConfigError, atomic_write_text, load_typed
 from services.perception.pointcloud import Plane
 from services.posture.shape import UPSIDE_DOWN_LOOKS_DEFAULT
-from services.sim.spec import Category, Posture
+from services.world.spec import Category, Posture
 
 LABELS_FILE = "labels.json"
 TILTED = "tilted"  # resting on no face of its box (leaning, or still moving)
@@ -53,7 +53,7 @@ class ImageLabel(msgspec.Struct, kw_only=True, forbid_unknown_fields=True, froze
     name: str
     object_type: str
     category: Category  # the catalog's: what the object is (prompts may map it elsewhere)
-    commanded_posture: str  # the posture it was put down in (services.sim.spec.Posture)
+    commanded_posture: str  # the posture it was put down in (services.world.spec.Posture)
     yaw_deg: float
     shown_posture: str  # the posture it came to rest in: a Posture value or "tilted"
     is_default: bool  # of the shown posture

@@ -21,7 +21,7 @@ from services.posture.fusion import Decision, FusedVerdict, FusionConfig, fuse
 from services.posture.geometric import GeometricVerifier
 from services.posture.prompts import CategoryMap, CategoryPrompts, category_of
 from services.posture.verdict import VerifierResult, unavailable
-from services.sim.spec import Catalog, Category
+from services.world.spec import Catalog, Category
 
 
 @dataclass(kw_only=True)

@@ -33,7 +33,7 @@ from services.posture.shape import (
     model_surface,
 )
 from services.posture.verdict import VerifierResult, unavailable
-from services.sim.spec import Category, ObjectModel, Posture
+from services.world.spec import Category, ObjectModel, Posture
 
 NAME = "geometric"
 

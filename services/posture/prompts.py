@@ -25,7 +25,7 @@ from services.common.yamlio import (
     atomic_write_text,
     load_typed,
 )
-from services.sim.spec import Catalog, Category
+from services.world.spec import Catalog, Category
 
 PROMPTS_ENV = "STOWBOT_PROMPTS"
 DEFAULT_PROMPTS_DIR = Path(__file__).resolve().parents[2] / "prompts"

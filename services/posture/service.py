@@ -45,7 +45,7 @@ from services.posture.messages import (
 from services.posture.prompts import category_of, load_category, load_category_map, prompts_dir
 from services.posture.shape import default_height_m
 from services.posture.verdict import unavailable
-from services.sim.spec import Catalog, load_catalog
+from services.world.spec import Catalog, load_catalog
 
 SERVICE_NAME = "posture"
 POSTURE_QUERY = "posture"

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 from services.common.geometry import rpy_to_matrix
-from services.sim.spec import Category, ObjectModel, Part, Shape
+from services.world.spec import Category, ObjectModel, Part, Shape
 
 # An upside-down can or box rests, and looks, like its default posture (as the sim's layout
 # treats it): for these categories it counts as default.

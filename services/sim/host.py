@@ -43,7 +43,7 @@ from services.camera.driver import CameraDriver
 from services.camera.service import CameraService
 from services.lidar.driver import LidarDriver
 from services.lidar.service import LidarService
-from services.sim.spec import Scene, load_scene
+from services.world.spec import Scene, load_scene
 from services.sim.world import World, build_world, settle
 
 log = logging.getLogger(__name__)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.common.geometry import rot_x, rot_y, rot_z, rpy_to_matrix
-from services.sim.spec import Category, ObjectModel, Part, Posture, Scene, Shape
+from services.world.spec import Category, ObjectModel, Part, Posture, Scene, Shape
 
 NON_DEFAULT_CHOICES = {
     # A can or box upside down looks (and rests) like its default posture: only lying counts.

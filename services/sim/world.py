@@ -14,10 +14,10 @@ import numpy as np
 import sapien
 
 from services.common.geometry import matrix_to_quat_wxyz, rot_z, rpy_to_matrix
-from services.common.trays import TraySize, load_trays
+from services.world.trays import TraySize, load_trays
 from services.sim.layout import PlacedObject, sample_layout
 from services.sim.robot import Robot, ignore_floor_contacts, load_fetch
-from services.sim.spec import (
+from services.world.spec import (
     Catalog,
     Furniture,
     FurnitureKind,

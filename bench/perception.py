@@ -21,15 +21,15 @@ from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
-from services.world.trays import load_trays
 from services.perception.config import MaskConfig, TrayConfig
 from services.perception.masks import object_mask
 from services.perception.objects import detect_objects
 from services.perception.tray import TrayNotFound, perceive_tray
 from services.world.spec import ObjectPlacement, Pose2D, Posture, Scene, load_scene
+from services.world.trays import load_trays, tray_name, tray_size
 
 if TYPE_CHECKING:
-    from cli.perceive import Views
+    from services.sim.staging import Views
 
 console = Console()
 
@@ -105,7 +105,6 @@ def tray_objects_for_seed(spec: Scene, seed: int, types: list[str], tries: int =
 
 def score_seed(views: Views, mm_per_px: float, figures: PerceptionFigures) -> None:
     """Render the search area and the tray of a built world, perceive, score into ``figures``."""
-    from cli.perceive import tray_name, tray_size
     from services.evaluator.perception import (
         corner_errors_mm,
         score_objects,
@@ -199,7 +198,7 @@ def bench_perception(
     ] = TIDYUP_TYPES,
 ) -> PerceptionFigures:
     """Perception accuracy: tray corners, object masks and the tray mask over seeded scenes."""
-    from cli.perceive import build_views, head_camera
+    from services.sim.staging import build_views, head_camera
     from services.world.spec import load_catalog
 
     base = load_scene(scene)

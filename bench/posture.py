@@ -112,10 +112,10 @@ def _build_random(
 
 
 def rendered_samples(scenes: int, seed: int, width: int | None) -> list[Sample]:
-    from cli.perceive import head_camera, look_at_search_area
     from services.camera.driver import CameraDriver
     from services.common.geometry import quat_wxyz_to_matrix
     from services.perception.objects import detect_objects
+    from services.sim.staging import head_camera, look_at_search_area
     from services.sim.world import build_world, settle
 
     base = load_scene("home_tidyup")

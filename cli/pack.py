@@ -17,9 +17,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from cli.errors import config_errors, err_console
-from cli.perceive import build_views, tray_name, tray_size
-from services.world.trays import load_trays
+from cli.errors import err_console
+from cli.perceive import scene_with_tray
 from services.packing import (
     GripperSpec,
     PackingConfig,
@@ -32,7 +31,7 @@ from services.perception.config import MaskConfig, TrayConfig
 from services.perception.masks import object_mask
 from services.perception.objects import detect_objects
 from services.perception.tray import TrayNotFound, perceive_tray
-from services.world.spec import load_scene
+from services.sim.staging import build_views
 
 console = Console()
 
@@ -67,15 +66,7 @@ def pack(
     ] = True,
 ) -> None:
     """Plan where one detected object goes on the tray, and draw the plan on the tray's top view."""
-    with config_errors():
-        spec = load_scene(scene)
-        sizes = load_trays()
-    try:
-        name = tray_name(spec, None)
-        size = tray_size(spec, name, sizes)
-    except ValueError as exc:
-        err_console.print(f"[bold red]error:[/] {exc}", highlight=False)
-        raise typer.Exit(2) from None
+    spec, name, size = scene_with_tray(scene, None)
     with console.status(f"building {spec.name} and looking at the search area"):
         views = build_views(spec, seed, width)
         found = detect_objects(views.capture_objects()).objects

@@ -9,10 +9,8 @@ figures against ground truth (read by ``services.evaluator`` only).
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import cv2
 import numpy as np
@@ -21,151 +19,30 @@ from rich.console import Console
 from rich.table import Table
 
 from cli.errors import config_errors, err_console
-from services.world.trays import TraySize, load_trays
 from services.perception.config import MaskConfig, TrayConfig
 from services.perception.masks import TopDownMask, dot_mask, object_mask
 from services.perception.objects import DetectedObject, detect_objects
 from services.perception.tray import CORNER_NAMES, TrayNotFound, TrayState, perceive_tray
-from services.world.spec import CameraSpec, FurnitureKind, Scene, load_scene
-
-if TYPE_CHECKING:  # sapien loads slowly: the sim is imported when a command needs it
-    from services.camera.driver import RGBD, CameraDriver
-    from services.sim.world import World
+from services.sim.staging import build_views
+from services.world.spec import Scene, load_scene
+from services.world.trays import TraySize, load_trays, tray_name, tray_size
 
 app = typer.Typer(no_args_is_help=True)
 console = Console()
 
-CAMERA_LINK = "head_camera_link"
-TRAY_STANDOFF_M = 0.7  # base centre to tray centre when looking at the tray
-# Base centre to search-area centre: home_tidyup's start pose, from where the head camera sees
-# the whole 0.55 x 0.9 m area.
-SEARCH_STANDOFF_M = 1.15
-SETTLE_S = 0.5  # physics time for dropped objects to come to rest
 
-
-# --- sim side: viewpoints ----------------------------------------------------------------
-def set_robot_joints(world: World, values: dict[str, float]) -> None:
-    """Teleport joints (base, head...) and make the drives hold the new positions."""
-    robot = world.robot
-    q = robot.qpos().copy()
-    for name, v in values.items():
-        q[robot.index(name)] = v
-    robot.articulation.set_qpos(q)
-    robot.articulation.set_qvel(np.zeros_like(q))
-    robot.targets[:] = q
-
-
-def aim_head(world: World, target_m: np.ndarray, camera_link: str = CAMERA_LINK) -> None:
-    """Pan and tilt the head so the camera's optical axis passes through ``target_m``."""
-    robot = world.robot
-    model = robot.articulation.create_pinocchio_model()
-    link = [lk.name for lk in robot.articulation.get_links()].index(camera_link)
-    pan, tilt = robot.index("head_pan_joint"), robot.index("head_tilt_joint")
-    q = robot.qpos().copy()
-    for _ in range(5):  # the camera sits off the pan/tilt axes: a few fixed-point steps
-        model.compute_forward_kinematics(q)
-        pose = model.get_link_pose(link).to_transformation_matrix()
-        forward, to_target = pose[:3, 0], np.asarray(target_m, float) - pose[:3, 3]
-        to_target /= np.linalg.norm(to_target)
-        azimuth = math.atan2(to_target[1], to_target[0]) - math.atan2(forward[1], forward[0])
-        q[pan] += (azimuth + math.pi) % (2 * math.pi) - math.pi
-        q[tilt] += math.asin(np.clip(forward[2], -1, 1)) - math.asin(np.clip(to_target[2], -1, 1))
-    set_robot_joints(world, {"head_pan_joint": q[pan], "head_tilt_joint": q[tilt]})
-
-
-def look_at_search_area(world: World, standoff_m: float = SEARCH_STANDOFF_M) -> None:
-    """Put the base ``standoff_m`` before the search area on its -x side, facing +x (as
-    home_tidyup starts the robot), and aim the head at the area's centre."""
-    from services.sim.robot import BASE_JOINTS
-
-    area = world.spec.search_area
-    if area is None:
-        raise ValueError(f"scene {world.spec.name!r} has no search area")
-    cx, cy = area.center_m
-    set_robot_joints(world, dict(zip(BASE_JOINTS, (cx - standoff_m, cy, 0.0), strict=True)))
-    aim_head(world, np.array([cx, cy, 0.0]))
-
-
-def tray_name(spec: Scene, name: str | None) -> str:
-    """``name`` if the scene has such a tray; by default the scene's first tray."""
-    trays = [f.name for f in spec.furniture if f.kind is FurnitureKind.TRAY]
-    if not trays:
-        raise ValueError(f"scene {spec.name!r} has no tray")
-    if name is None:
-        return trays[0]
-    if name not in trays:
-        raise ValueError(f"scene {spec.name!r} has no tray {name!r}; trays: {', '.join(trays)}")
-    return name
-
-
-def tray_size(spec: Scene, name: str, sizes: dict[str, TraySize]) -> TraySize:
-    """The known size of the scene's tray ``name`` (the robot knows which tray it fills)."""
-    kind = next(f.tray for f in spec.furniture if f.name == name)
-    if kind not in sizes:
-        raise ValueError(f"tray {name!r} is a {kind!r}, which the trays file does not define")
-    return sizes[kind]
-
-
-def look_at_tray(world: World, name: str, standoff_m: float = TRAY_STANDOFF_M) -> None:
-    """Put the base ``standoff_m`` from the tray, on the side of its table facing the robot,
-    facing it, and aim the head at the tray's centre."""
-    from services.sim.robot import BASE_JOINTS
-
-    tray = world.furniture[name]
-    centre = np.asarray(tray.center_m, float)
-    base = np.array(world.robot.base_pose()[:2])
-    c, s = math.cos(tray.yaw_rad), math.sin(tray.yaw_rad)
-    sides = np.array([[c, s], [-s, c], [-c, -s], [s, -c]])
-    side = sides[int(np.argmax(sides @ (base - centre)))]
-    x, y = centre + standoff_m * side
-    yaw = math.atan2(-side[1], -side[0])
-    set_robot_joints(world, dict(zip(BASE_JOINTS, (x, y, yaw), strict=True)))
-    aim_head(world, np.array([centre[0], centre[1], tray.top_z_m]))
-
-
-def head_camera(spec: Scene, width: int | None) -> CameraSpec:
-    import msgspec
-
-    cams = [c for c in spec.robot.cameras if c.link == CAMERA_LINK]
-    if not cams:
-        raise ValueError(f"scene {spec.name!r} has no camera on {CAMERA_LINK}")
-    cam = cams[0]
-    if width is not None:
-        cam = msgspec.structs.replace(
-            cam, width=width, height=max(16, round(width * cam.height / cam.width))
-        )
-    return cam
-
-
-@dataclass(kw_only=True)
-class Views:
-    """A built world and its head camera (one camera per world: SAPIEN cannot remove one)."""
-
-    world: World
-    camera: CameraDriver
-
-    def capture_objects(self) -> RGBD:
-        look_at_search_area(self.world)
-        return self._capture()
-
-    def capture_tray(self, name: str) -> RGBD:
-        look_at_tray(self.world, name)
-        return self._capture()
-
-    def _capture(self) -> RGBD:
-        from services.sim.world import settle
-
-        settle(self.world, 0.1)  # let the head drives hold the new pose
-        return self.camera.capture()
-
-
-def build_views(spec: Scene, seed: int | None, width: int | None) -> Views:
-    from services.camera.driver import CameraDriver
-    from services.sim.world import build_world, settle
-
-    world = build_world(spec, seed)
-    settle(world, SETTLE_S)
-    return Views(world=world, camera=CameraDriver(world, head_camera(spec, width)))
+def scene_with_tray(scene: str, tray: str | None) -> tuple[Scene, str, TraySize]:
+    """The scene, its tray furniture ``tray`` (default: the first) and that tray's size; a bad
+    file exits 2 with the config error, a scene without such a tray exits 2 saying so."""
+    with config_errors():
+        spec = load_scene(scene)
+        sizes = load_trays()
+    try:
+        name = tray_name(spec, tray)
+        return spec, name, tray_size(spec, name, sizes)
+    except ValueError as exc:
+        err_console.print(f"[bold red]error:[/] {exc}", highlight=False)
+        raise typer.Exit(2) from None
 
 
 # --- pictures -------------------------------------------------------------------------------
@@ -318,15 +195,7 @@ def tray(
     score: ScoreOpt = False,
 ) -> None:
     """Find the tray and its corners, warp it to a top view, build the dynamic tray mask."""
-    with config_errors():
-        spec = load_scene(scene)
-        sizes = load_trays()
-    try:
-        name = tray_name(spec, tray_furniture)
-        size = tray_size(spec, name, sizes)
-    except ValueError as exc:
-        err_console.print(f"[bold red]error:[/] {exc}", highlight=False)
-        raise typer.Exit(2) from None
+    spec, name, size = scene_with_tray(scene, tray_furniture)
     config = TrayConfig(mask=MaskConfig(mm_per_px=mm_per_px))
     with console.status(f"building {spec.name} and rendering the tray"):
         views = build_views(spec, seed, width)

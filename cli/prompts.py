@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import cv2
-import msgspec
 import numpy as np
 import typer
 from rich.console import Console
@@ -59,7 +58,6 @@ from services.world.spec import (
     ObjectPlacement,
     Pose2D,
     Posture,
-    Scene,
     load_catalog,
     load_scene,
 )
@@ -67,7 +65,6 @@ from services.world.spec import (
 if TYPE_CHECKING:  # sapien loads slowly: the sim is imported when capture needs it
     from services.camera.driver import RGBD
     from services.perception.objects import DetectedObject
-    from services.sim.world import World
 
 app = typer.Typer(
     no_args_is_help=True, help="CLIP prompt pairs per object category: edit, evaluate, tune."
@@ -247,30 +244,6 @@ CAPTURE_STANDOFF_M = 0.9  # base to object: the robot's own body stays out of vi
 CAPTURE_SETTLE_S = 1.5  # long enough for a toppling bottle to come to rest
 
 
-def _single_object_scene(spec: Scene, placement: ObjectPlacement) -> Scene:
-    return msgspec.structs.replace(spec, objects=[placement], non_default_count=0)
-
-
-def render_object(
-    spec: Scene, placement: ObjectPlacement, seed: int, width: int | None, standoff_m: float
-) -> tuple[World, RGBD]:
-    """Build a scene with one object, let it settle, look at it with the head camera."""
-    from cli.perceive import aim_head, head_camera, set_robot_joints
-    from services.camera.driver import CameraDriver
-    from services.sim.robot import BASE_JOINTS
-    from services.sim.world import build_world, settle
-
-    scene = _single_object_scene(spec, placement)
-    world = build_world(scene, seed)
-    settle(world, CAPTURE_SETTLE_S)
-    assert placement.pose is not None
-    x, y = placement.pose.x_m, placement.pose.y_m
-    set_robot_joints(world, dict(zip(BASE_JOINTS, (x - standoff_m, y, 0.0), strict=True)))
-    aim_head(world, np.array([x, y, 0.05]))
-    settle(world, 0.1)
-    return world, CameraDriver(world, head_camera(scene, width)).capture()
-
-
 def object_at_centre(frame: RGBD) -> tuple[np.ndarray, np.ndarray, Plane]:
     """Perception on the frame: the detected object nearest the image centre (the head aims
     at it) — its mask, its points and the support plane."""
@@ -294,6 +267,7 @@ def capture_fig9(
 ) -> ImageSet:
     """Render and write the labelled set: every object of the scene in its category's plan."""
     from services.common.geometry import quat_wxyz_to_matrix
+    from services.sim.staging import render_object
 
     spec = load_scene(scene_name)
     catalog = load_catalog()
@@ -317,7 +291,9 @@ def capture_fig9(
                     posture=posture,
                     pose=Pose2D(x_m=area.center_m[0] + dx, y_m=area.center_m[1] + dy, yaw_deg=yaw),
                 )
-                world, frame = render_object(spec, placement, seed, width, standoff_m)
+                world, frame = render_object(
+                    spec, placement, seed, width, standoff_m, CAPTURE_SETTLE_S
+                )
                 try:
                     mask, points, support = object_at_centre(frame)
                 except RuntimeError as exc:

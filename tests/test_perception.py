@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from services.common.geometry import rot_x
-from services.world.trays import load_trays
 from services.perception.config import DetectionConfig, MaskConfig
 from services.perception.masks import TopDownMask, object_mask
 from services.perception.objects import cluster_masks, detect_objects
 from services.perception.pointcloud import Plane
 from services.perception.tray import TrayNotFound, locate_tray, perceive_tray
+from services.world.trays import load_trays
 
 WIDTH_PX = 320
 TRAY = load_trays()["tray_37x29"]
@@ -135,7 +135,7 @@ def test_touching_objects_split_by_colour(right_rgb, parts) -> None:
 # --- rendered frames --------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def tidyup_views():
-    from cli.perceive import build_views
+    from services.sim.staging import build_views
     from services.world.spec import load_scene
 
     return build_views(load_scene("home_tidyup"), 0, WIDTH_PX)
@@ -143,7 +143,7 @@ def tidyup_views():
 
 @pytest.fixture(scope="module")
 def occupied_views(tidyup_views):  # built while tidyup's world lives: the renderer stays up
-    from cli.perceive import build_views
+    from services.sim.staging import build_views
     from services.world.spec import load_scene
 
     return build_views(load_scene("home_tidyup_tray_occupied"), 0, WIDTH_PX)

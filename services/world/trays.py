@@ -15,6 +15,7 @@ from pathlib import Path
 import msgspec
 
 from services.common.yamlio import atomic_write_text, convert_typed, load_typed, parse_with_lines
+from services.world.spec import FurnitureKind, Scene
 
 TRAYS_PATH = Path(__file__).resolve().parents[2] / "layouts" / "trays.yaml"
 TRAYS_ENV = "STOWBOT_TRAYS"
@@ -64,6 +65,26 @@ def check_tray_name(name: str) -> None:
             f"tray name {name!r} must start with a letter or digit and hold only letters, "
             "digits, '_', '-' and '.'"
         )
+
+
+def tray_name(spec: Scene, name: str | None) -> str:
+    """``name`` if the scene has such a tray; by default the scene's first tray."""
+    trays = [f.name for f in spec.furniture if f.kind is FurnitureKind.TRAY]
+    if not trays:
+        raise ValueError(f"scene {spec.name!r} has no tray")
+    if name is None:
+        return trays[0]
+    if name not in trays:
+        raise ValueError(f"scene {spec.name!r} has no tray {name!r}; trays: {', '.join(trays)}")
+    return name
+
+
+def tray_size(spec: Scene, name: str, sizes: dict[str, TraySize]) -> TraySize:
+    """The known size of the scene's tray ``name`` (the robot knows which tray it fills)."""
+    kind = next(f.tray for f in spec.furniture if f.name == name)
+    if kind not in sizes:
+        raise ValueError(f"tray {name!r} is a {kind!r}, which the trays file does not define")
+    return sizes[kind]
 
 
 def _number(v: float) -> str:

@@ -16,6 +16,7 @@ from rich.console import Console
 from rich.table import Table
 
 from cli.errors import config_errors, err_console
+from services.world.spec import list_scenes
 from services.world.trays import (
     TRAYS_ENV,
     TraySize,
@@ -24,7 +25,6 @@ from services.world.trays import (
     save_trays,
     trays_path,
 )
-from services.world.spec import list_scenes
 
 app = typer.Typer(no_args_is_help=True)
 console = Console()
@@ -74,6 +74,16 @@ def _size(path: Path, name: str, **fields: object) -> TraySize:
         return TraySize(**fields)  # type: ignore[arg-type]
     except (ValueError, TypeError) as exc:
         raise _reject(path, f"tray {name!r}: {exc}") from None
+
+
+def _trays_with(ctx: typer.Context, name: str) -> tuple[Path, dict[str, TraySize]]:
+    """The trays file in use and its trays, which must hold ``name`` (else exit 2)."""
+    path: Path = ctx.obj
+    with config_errors():
+        trays = load_trays(path)
+    if name not in trays:
+        raise _reject(path, f"no tray named {name!r}; trays: {', '.join(trays) or 'none'}")
+    return path, trays
 
 
 @app.command("list")
@@ -139,11 +149,7 @@ def edit(
     color: ColorOpt = None,
 ) -> None:
     """Change a tray size's fields (the others keep their values)."""
-    path: Path = ctx.obj
-    with config_errors():
-        trays = load_trays(path)
-    if name not in trays:
-        raise _reject(path, f"no tray named {name!r}; trays: {', '.join(trays) or 'none'}")
+    path, trays = _trays_with(ctx, name)
     changes = {
         k: v
         for k, v in (
@@ -173,11 +179,7 @@ def remove(
     force: Annotated[bool, typer.Option(help="Remove even if scenes use it.")] = False,
 ) -> None:
     """Remove a tray size (refused while a scene uses it, unless --force)."""
-    path: Path = ctx.obj
-    with config_errors():
-        trays = load_trays(path)
-    if name not in trays:
-        raise _reject(path, f"no tray named {name!r}; trays: {', '.join(trays) or 'none'}")
+    path, trays = _trays_with(ctx, name)
     users = _scenes_using(name)
     if users and not force:
         raise _reject(

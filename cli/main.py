@@ -11,7 +11,6 @@ from cli import (
     bus,
     experiment,
     pack,
-    pack_bench,
     perceive,
     prompts,
     run,
@@ -57,7 +56,6 @@ app.add_typer(tray.app, name="tray", help="Tray sizes (layouts/trays.yaml).")
 app.add_typer(perceive.app, name="perceive", help="Run tidy-up perception on a rendered scene.")
 app.add_typer(experiment.app, name="experiment", help="Rerun the papers' experiments.")
 app.add_typer(run.app, name="run", help="Run a task end to end in the sim (scored).")
-bench.app.command("packing")(pack_bench.bench_packing)
 bench.app.command("posture")(bench_posture)
 bench.app.command("perception")(bench_perception)
 app.add_typer(bench.app, name="bench", help="Benchmarks that print figures.")

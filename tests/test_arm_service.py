@@ -5,11 +5,11 @@ The service sees joint states only; the test reads the can's true pose as the ev
 
 from __future__ import annotations
 
-import textwrap
 import time
 
 import numpy as np
 import pytest
+from conftest import running_sim, scene_file
 
 from services.arm.kinematics import Chain
 from services.arm.messages import ArmReply, GripperCommand, PathGoal, PoseGoal
@@ -17,10 +17,8 @@ from services.arm.robot_model import FETCH
 from services.arm.service import ArmService
 from services.bus import keys
 from services.bus.codec import NDArray
-from services.bus.config import BusConfig, open_session
 from services.bus.messages import Ack
 from services.bus.rpc import call
-from services.sim.host import SimHost, SimHostConfig
 
 SCENE = """
 name: arm_check
@@ -40,8 +38,8 @@ def _pose(xyz) -> NDArray:
 
 
 def test_fk_matches_the_simulated_robot() -> None:
-    from services.world.spec import load_scene
     from services.sim.world import build_world
+    from services.world.spec import load_scene
 
     world = build_world(load_scene("home_tidyup"))
     robot = world.robot
@@ -59,17 +57,10 @@ def test_fk_matches_the_simulated_robot() -> None:
 
 @pytest.fixture(scope="module")
 def arm(tmp_path_factory):
-    path = tmp_path_factory.mktemp("scenes") / "arm_check.yaml"
-    path.write_text(textwrap.dedent(SCENE))
-    session = open_session(BusConfig())
-    host = SimHost(SimHostConfig(scene=str(path), realtime_factor=0.0), session=session)
-    host.start()
-    host.run_in_thread()
-    arm = ArmService(session=session).start()
-    yield host, session
-    arm.stop()
-    host.stop()
-    session.close()
+    with running_sim(
+        scene_file(tmp_path_factory.mktemp("scenes"), SCENE, "arm_check"), ArmService
+    ) as running:
+        yield running
 
 
 def test_unreachable_goal_is_refused_with_a_reason(arm) -> None:

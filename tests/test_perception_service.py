@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import running_sim
 
 from services.bus import keys
-from services.bus.config import BusConfig, open_session
 from services.bus.rpc import RpcError, call
 from services.evaluator.perception import true_tray
 from services.perception.messages import ObjectsReply, ObjectsRequest, TrayReply, TrayRequest
 from services.perception.service import PerceptionService
-from services.sim.host import SimHost, SimHostConfig
 from services.world.spec import SCENES_DIR
 
 pytestmark = pytest.mark.render
@@ -30,14 +29,8 @@ def _small_copy(tmp_path, scene: str):
 @pytest.fixture(scope="module", params=["home_tidyup", "home_tidyup_tray_occupied"])
 def running(request, tmp_path_factory):
     path = _small_copy(tmp_path_factory.mktemp("scenes"), request.param)
-    session = open_session(BusConfig())
-    host = SimHost(SimHostConfig(scene=str(path), realtime_factor=0.0), session=session).start()
-    host.run_in_thread()
-    perception = PerceptionService(session=session).start()
-    yield request.param, host, session
-    perception.stop()
-    host.stop()
-    session.close()
+    with running_sim(path, PerceptionService) as (host, session):
+        yield request.param, host, session
 
 
 def test_objects_and_tray_from_bus_frames(running) -> None:

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import textwrap
 import threading
 import time
 
 import numpy as np
 import pytest
 import zenoh
+from conftest import running_sim, scene_file
 
 from services.bus import keys
 from services.bus.codec import decode
@@ -25,7 +25,6 @@ from services.bus.messages import (
     SimStatus,
 )
 from services.bus.rpc import RpcError, call
-from services.sim.host import SimHost, SimHostConfig
 
 SCENE = """
 name: host_check
@@ -61,17 +60,8 @@ class Latest:
 
 @pytest.fixture(scope="module")
 def host(tmp_path_factory):
-    from services.bus.config import BusConfig, open_session
-
-    path = tmp_path_factory.mktemp("scenes") / "host_check.yaml"
-    path.write_text(textwrap.dedent(SCENE))
-    session = open_session(BusConfig())
-    host = SimHost(SimHostConfig(scene=str(path), realtime_factor=0.0), session=session)
-    host.start()
-    host.run_in_thread()
-    yield host, session
-    host.stop()
-    session.close()
+    with running_sim(scene_file(tmp_path_factory.mktemp("scenes"), SCENE, "host_check")) as running:
+        yield running
 
 
 def test_clock_and_joint_state_are_published(host) -> None:

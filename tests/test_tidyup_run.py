@@ -9,21 +9,20 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import running_sim
 
 from services.arm.service import ArmService
 from services.bus import keys
-from services.bus.config import BusConfig, open_session
 from services.bus.messages import SimTruth, TruthRequest
 from services.bus.rpc import call
 from services.bus.service import Service
-from services.common.trays import load_trays
+from services.world.trays import load_trays
 from services.evaluator.tidyup import score
 from services.packing.messages import PackReply, PackRequest
 from services.packing.service import PackingService
 from services.perception.service import PerceptionService
 from services.posture.service import PostureService
-from services.sim.host import SimHost, SimHostConfig
-from services.sim.spec import SCENES_DIR, load_catalog, load_scene
+from services.world.spec import SCENES_DIR, load_catalog, load_scene
 from services.tidyup.flow import Step, TidyupConfig
 from services.tidyup.service import TidyupService
 from services.tidyup.site import site_map
@@ -52,11 +51,8 @@ def _scene(tmp_path, objects: list[str], extra: str = ""):
 class Stack:
     def __init__(self, scene_path, *, packing: bool = True, arm=ArmService, posture=PostureService):
         """``arm`` and ``posture``: the service classes to start (None: none)."""
-        self.session = open_session(BusConfig())
-        self.host = SimHost(
-            SimHostConfig(scene=str(scene_path), realtime_factor=0.0), session=self.session
-        ).start()
-        self.host.run_in_thread()
+        self._sim = running_sim(scene_path)
+        self.host, self.session = self._sim.__enter__()
         self.services = [PerceptionService(session=self.session).start()]
         for cls in (arm, posture):
             if cls is not None:
@@ -86,8 +82,7 @@ class Stack:
         self.tidyup.stop()
         for s in self.services:
             s.stop()
-        self.host.stop()
-        self.session.close()
+        self._sim.__exit__(None, None, None)
 
 
 def test_an_upright_can_goes_onto_the_tray(tmp_path) -> None:

@@ -58,9 +58,7 @@ def test_service_does_not_ask_the_sim_for_ground_truth(package: Path) -> None:
 
 TASKS = sorted(p.name for p in (ROOT / "services").iterdir() if (p / "task.py").is_file())
 SHARED = sorted(
-    p
-    for p in (ROOT / "services").iterdir()
-    if p.is_dir() and p.name not in {*TASKS, "__pycache__"}
+    p for p in (ROOT / "services").iterdir() if p.is_dir() and p.name not in {*TASKS, "__pycache__"}
 )
 
 

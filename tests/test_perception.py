@@ -135,7 +135,7 @@ def test_touching_objects_split_by_colour(right_rgb, parts) -> None:
 # --- rendered frames --------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def tidyup_views():
-    from cli.perceive import build_views
+    from services.sim.staging import build_views
     from services.world.spec import load_scene
 
     return build_views(load_scene("home_tidyup"), 0, WIDTH_PX)
@@ -143,7 +143,7 @@ def tidyup_views():
 
 @pytest.fixture(scope="module")
 def occupied_views(tidyup_views):  # built while tidyup's world lives: the renderer stays up
-    from cli.perceive import build_views
+    from services.sim.staging import build_views
     from services.world.spec import load_scene
 
     return build_views(load_scene("home_tidyup_tray_occupied"), 0, WIDTH_PX)

@@ -21,12 +21,12 @@ from rich.console import Console
 from rich.table import Table
 
 from cli.errors import config_errors, err_console
-from services.world.trays import TraySize, load_trays
 from services.perception.config import MaskConfig, TrayConfig
 from services.perception.masks import TopDownMask, dot_mask, object_mask
 from services.perception.objects import DetectedObject, detect_objects
 from services.perception.tray import CORNER_NAMES, TrayNotFound, TrayState, perceive_tray
 from services.world.spec import CameraSpec, FurnitureKind, Scene, load_scene
+from services.world.trays import TraySize, load_trays
 
 if TYPE_CHECKING:  # sapien loads slowly: the sim is imported when a command needs it
     from services.camera.driver import RGBD, CameraDriver
@@ -35,7 +35,6 @@ if TYPE_CHECKING:  # sapien loads slowly: the sim is imported when a command nee
 app = typer.Typer(no_args_is_help=True)
 console = Console()
 
-CAMERA_LINK = "head_camera_link"
 TRAY_STANDOFF_M = 0.7  # base centre to tray centre when looking at the tray
 # Base centre to search-area centre: home_tidyup's start pose, from where the head camera sees
 # the whole 0.55 x 0.9 m area.
@@ -55,12 +54,15 @@ def set_robot_joints(world: World, values: dict[str, float]) -> None:
     robot.targets[:] = q
 
 
-def aim_head(world: World, target_m: np.ndarray, camera_link: str = CAMERA_LINK) -> None:
-    """Pan and tilt the head so the camera's optical axis passes through ``target_m``."""
+def aim_head(world: World, target_m: np.ndarray, camera_link: str | None = None) -> None:
+    """Pan and tilt the head so the camera's optical axis passes through ``target_m`` (by
+    default the robot's head camera)."""
     robot = world.robot
+    camera_link = camera_link or robot.description.head_camera_link
+    pan_joint, tilt_joint = robot.description.head_joints
     model = robot.articulation.create_pinocchio_model()
     link = [lk.name for lk in robot.articulation.get_links()].index(camera_link)
-    pan, tilt = robot.index("head_pan_joint"), robot.index("head_tilt_joint")
+    pan, tilt = robot.index(pan_joint), robot.index(tilt_joint)
     q = robot.qpos().copy()
     for _ in range(5):  # the camera sits off the pan/tilt axes: a few fixed-point steps
         model.compute_forward_kinematics(q)
@@ -70,19 +72,18 @@ def aim_head(world: World, target_m: np.ndarray, camera_link: str = CAMERA_LINK)
         azimuth = math.atan2(to_target[1], to_target[0]) - math.atan2(forward[1], forward[0])
         q[pan] += (azimuth + math.pi) % (2 * math.pi) - math.pi
         q[tilt] += math.asin(np.clip(forward[2], -1, 1)) - math.asin(np.clip(to_target[2], -1, 1))
-    set_robot_joints(world, {"head_pan_joint": q[pan], "head_tilt_joint": q[tilt]})
+    set_robot_joints(world, {pan_joint: q[pan], tilt_joint: q[tilt]})
 
 
 def look_at_search_area(world: World, standoff_m: float = SEARCH_STANDOFF_M) -> None:
     """Put the base ``standoff_m`` before the search area on its -x side, facing +x (as
     home_tidyup starts the robot), and aim the head at the area's centre."""
-    from services.sim.robot import BASE_JOINTS
-
     area = world.spec.search_area
     if area is None:
         raise ValueError(f"scene {world.spec.name!r} has no search area")
     cx, cy = area.center_m
-    set_robot_joints(world, dict(zip(BASE_JOINTS, (cx - standoff_m, cy, 0.0), strict=True)))
+    base = world.robot.description.base_joints
+    set_robot_joints(world, dict(zip(base, (cx - standoff_m, cy, 0.0), strict=True)))
     aim_head(world, np.array([cx, cy, 0.0]))
 
 
@@ -109,8 +110,6 @@ def tray_size(spec: Scene, name: str, sizes: dict[str, TraySize]) -> TraySize:
 def look_at_tray(world: World, name: str, standoff_m: float = TRAY_STANDOFF_M) -> None:
     """Put the base ``standoff_m`` from the tray, on the side of its table facing the robot,
     facing it, and aim the head at the tray's centre."""
-    from services.sim.robot import BASE_JOINTS
-
     tray = world.furniture[name]
     centre = np.asarray(tray.center_m, float)
     base = np.array(world.robot.base_pose()[:2])
@@ -119,16 +118,20 @@ def look_at_tray(world: World, name: str, standoff_m: float = TRAY_STANDOFF_M) -
     side = sides[int(np.argmax(sides @ (base - centre)))]
     x, y = centre + standoff_m * side
     yaw = math.atan2(-side[1], -side[0])
-    set_robot_joints(world, dict(zip(BASE_JOINTS, (x, y, yaw), strict=True)))
+    base_joints = world.robot.description.base_joints
+    set_robot_joints(world, dict(zip(base_joints, (x, y, yaw), strict=True)))
     aim_head(world, np.array([centre[0], centre[1], tray.top_z_m]))
 
 
 def head_camera(spec: Scene, width: int | None) -> CameraSpec:
     import msgspec
 
-    cams = [c for c in spec.robot.cameras if c.link == CAMERA_LINK]
+    from services import robots
+
+    link = robots.by_name(spec.robot.model).head_camera_link
+    cams = [c for c in spec.robot.cameras if c.link == link]
     if not cams:
-        raise ValueError(f"scene {spec.name!r} has no camera on {CAMERA_LINK}")
+        raise ValueError(f"scene {spec.name!r} has no camera on {link}")
     cam = cams[0]
     if width is not None:
         cam = msgspec.structs.replace(

@@ -257,7 +257,6 @@ def render_object(
     """Build a scene with one object, let it settle, look at it with the head camera."""
     from cli.perceive import aim_head, head_camera, set_robot_joints
     from services.camera.driver import CameraDriver
-    from services.sim.robot import BASE_JOINTS
     from services.sim.world import build_world, settle
 
     scene = _single_object_scene(spec, placement)
@@ -265,7 +264,8 @@ def render_object(
     settle(world, CAPTURE_SETTLE_S)
     assert placement.pose is not None
     x, y = placement.pose.x_m, placement.pose.y_m
-    set_robot_joints(world, dict(zip(BASE_JOINTS, (x - standoff_m, y, 0.0), strict=True)))
+    base_joints = world.robot.description.base_joints
+    set_robot_joints(world, dict(zip(base_joints, (x - standoff_m, y, 0.0), strict=True)))
     aim_head(world, np.array([x, y, 0.05]))
     settle(world, 0.1)
     return world, CameraDriver(world, head_camera(scene, width)).capture()

@@ -12,8 +12,9 @@ import pytest
 
 from services.camera.driver import CameraDriver
 from services.lidar.driver import LidarDriver
-from services.world.spec import Posture, load_scene
+from services.robots.fetch import FETCH
 from services.sim.world import build_world, settle
+from services.world.spec import Posture, load_scene
 
 
 def _poses(world) -> dict[str, np.ndarray]:
@@ -53,6 +54,36 @@ def tidyup_world():
     world = build_world(load_scene("home_tidyup"), seed=0)
     settle(world, 0.5)
     return world
+
+
+def test_the_sim_loads_the_robot_as_its_description_says(tidyup_world) -> None:
+    """One description, read by the sim and the arm service: the articulation's joints are
+    the description's groups, driven with its gains, loaded at its stow pose."""
+    robot, d = tidyup_world.robot, FETCH
+    assert robot.description is d and robot.articulation.get_name() == d.name
+    groups = {
+        "base": d.base_joints,
+        "torso": (d.torso_joint,),
+        "arm": d.arm_joints,
+        "head": d.head_joints,
+        "effector": d.gripper.finger_joints,
+    }
+    names = robot.joint_names
+    assert sorted(names) == sorted(n for g in groups.values() for n in g)
+    for group, joints in groups.items():
+        assert [n for n in names if n in joints] == list(joints), group  # (URDF order)
+    for joint in robot.articulation.get_active_joints():
+        drive = d.drive(joint.name)
+        got = (joint.get_stiffness(), joint.get_damping(), joint.get_force_limit())
+        assert got == pytest.approx((drive.stiffness, drive.damping, drive.force_limit))
+        if joint.name in d.gripper.finger_joints:  # (widened to the scene's opening)
+            opening = tidyup_world.spec.robot.gripper_opening_m
+            np.testing.assert_allclose(joint.get_limits(), [[0.0, opening / 2]], rtol=1e-6)
+    for n, v in d.stow_pose.items():
+        assert robot.targets[robot.index(n)] == pytest.approx(v), n
+    links = robot.links
+    assert {d.root_link, d.tcp_link, d.head_camera_link, *d.base_links} <= links.keys()
+    assert {s.link for s in d.sensors} <= links.keys()
 
 
 @pytest.mark.render

@@ -1,39 +1,25 @@
-"""The robot in the sim: Fetch from mani-skill's assets, PD joint drives, a driven mobile base.
+"""A robot in the sim: loaded into SAPIEN from its description (services/robots/), PD joint
+drives, a driven mobile base.
 
-Fetch's URDF (as shipped by mani-skill) carries planar base joints ``root_x_axis_joint``,
-``root_y_axis_joint`` and ``root_z_rotation_joint``; the base is moved by driving them, so the
-whole robot is one articulation with a fixed root. The gripper's finger joints are widened at
-load time from 0.05 m to ``opening_m / 2`` each, so that the tidy-up paper's coffee can (Ø102 mm,
-the HSR opens ~135 mm) can be held. Two more changes stand for the real robot's mechanics: the
-continuous roll joints load as unwrapped revolutes (``load_fetch``), and the two finger joints
-are coupled as the Fetch's one-motor linkage couples them (``FINGER_COUPLING``).
+Everything named or measured about the robot (joints by group, links, stow pose, drive gains,
+effectors) is read from its :class:`RobotDescription`; what is here is what needs SAPIEN. The
+URDF carries planar base joints; the base is moved by driving them, so the whole robot is one
+articulation with a fixed root. A parallel gripper's finger joints are widened at load time to
+the scene's opening. Two more changes stand for a real robot's mechanics: continuous joints
+load as unwrapped revolutes (``load_robot``), and coupled fingers (the Fetch's one-motor
+linkage) get a spring and damper on their asymmetry (``ParallelGripper.finger_coupling``).
 """
 
 from __future__ import annotations
 
-import functools
-import importlib.resources
 from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 import sapien
 
-BASE_JOINTS = ("root_x_axis_joint", "root_y_axis_joint", "root_z_rotation_joint")
-FINGER_JOINTS = ("r_gripper_finger_joint", "l_gripper_finger_joint")
-HEAD_JOINTS = ("head_pan_joint", "head_tilt_joint")
-ARM_JOINTS = (
-    "torso_lift_joint",
-    "shoulder_pan_joint",
-    "shoulder_lift_joint",
-    "upperarm_roll_joint",
-    "elbow_flex_joint",
-    "forearm_roll_joint",
-    "wrist_flex_joint",
-    "wrist_roll_joint",
-)
-TCP_LINK = "gripper_link"  # its origin lies between the finger pads
-BASE_LINKS = ("base_link", "r_wheel_link", "l_wheel_link")
+from services.robots.description import ParallelGripper, RobotDescription
+
 # PhysX ignores contacts between shapes that share a bit of collision group 2. The base is
 # moved by its planar joints, so its wheels and body must not rub on the floor (as in
 # mani-skill's Fetch); the floor gets the same bit in world.py.
@@ -46,46 +32,6 @@ def ignore_floor_contacts(body: sapien.physx.PhysxRigidBaseComponent) -> None:
         groups = shape.get_collision_groups()
         groups[2] |= 1 << FLOOR_IGNORE_BIT
         shape.set_collision_groups(groups)
-
-
-# Arm folded beside the body, out of the head camera's view; head tilted to the floor ahead.
-STOW_QPOS = {
-    "torso_lift_joint": 0.30,
-    "shoulder_pan_joint": 1.32,
-    "shoulder_lift_joint": 1.40,
-    "upperarm_roll_joint": -0.20,
-    "elbow_flex_joint": 1.72,
-    "forearm_roll_joint": 0.0,
-    "wrist_flex_joint": 1.66,
-    "wrist_roll_joint": 0.0,
-    "head_pan_joint": 0.0,
-    "head_tilt_joint": 0.85,
-    "r_gripper_finger_joint": 0.04,
-    "l_gripper_finger_joint": 0.04,
-}
-
-# (stiffness, damping, force limit) per joint group; values measured to hold a grasp at 500 Hz.
-DRIVES = {
-    "base": (1e5, 2e4, 1e5),
-    "torso": (1e4, 1e3, 1000.0),  # lifts the whole upper body
-    "arm": (3e3, 3e2, 300.0),
-    "head": (1e3, 1e2, 100.0),
-    "finger": (1e4, 3e2, 200.0),
-}
-# The Fetch's two fingers are driven by one motor through a linkage, so they move together
-# and centre what they close on. Two independently driven finger joints that both press at
-# their force limit leave a held object free to slide along the closing axis (1 cm while
-# carrying, measured; it then lands off the plan, on the tray's rim). A spring and damper on
-# the fingers' asymmetry (joint forces, N/m and N s/m; stable at 500 Hz for the 80 g fingers)
-# couples them as the linkage does.
-FINGER_COUPLING = (5e3, 12.0)
-
-
-def fetch_urdf_path() -> str:
-    path = importlib.resources.files("mani_skill") / "assets/robots/fetch/fetch.urdf"
-    if not path.is_file():
-        raise FileNotFoundError(f"Fetch model not found at {path}; is mani-skill installed?")
-    return str(path)
 
 
 @dataclass(kw_only=True)
@@ -132,6 +78,7 @@ class Trajectory:
 
 @dataclass(kw_only=True)
 class Robot:
+    description: RobotDescription
     articulation: sapien.physx.PhysxArticulation
     joint_names: list[str]
     targets: np.ndarray
@@ -139,11 +86,14 @@ class Robot:
     base_motion: BaseMotion | None = None
     done_ids: deque[int] = field(default_factory=lambda: deque(maxlen=64))
 
-    @functools.cached_property
-    def _finger_indices(self) -> tuple[int, int]:
-        """(right, left) finger joint indices: looked up once, used every physics step."""
-        right, left = (self.index(n) for n in FINGER_JOINTS)
-        return right, left
+    def __post_init__(self) -> None:
+        # Coupled finger pairs as (first, second, stiffness, damping): looked up once, used
+        # every physics step.
+        self._couplings = [
+            (self.index(e.finger_joints[0]), self.index(e.finger_joints[1]), *e.finger_coupling)
+            for e in self.description.effectors
+            if isinstance(e, ParallelGripper) and e.finger_coupling is not None
+        ]
 
     def _done(self, command_id: int) -> None:
         if command_id:
@@ -221,18 +171,18 @@ class Robot:
         for joint, target in zip(self.articulation.get_active_joints(), self.targets, strict=True):
             joint.set_drive_target(float(target))
         qf = self.articulation.compute_passive_force(gravity=True, coriolis_and_centrifugal=True)
-        right, left = self._finger_indices
-        q, v = self.qpos(), self.qvel()
-        stiffness, damping = FINGER_COUPLING
-        f = stiffness * (q[right] - q[left]) + damping * (v[right] - v[left])
-        qf[right] -= f
-        qf[left] += f
+        if self._couplings:
+            q, v = self.qpos(), self.qvel()
+            for a, b, stiffness, damping in self._couplings:
+                f = stiffness * (q[a] - q[b]) + damping * (v[a] - v[b])
+                qf[a] -= f
+                qf[b] += f
         self.articulation.set_qf(qf)
 
     def _step_base(self, dt_s: float) -> None:
         bm = self.base_motion
         assert bm is not None
-        idx = [self.index(n) for n in BASE_JOINTS]
+        idx = [self.index(n) for n in self.description.base_joints]
         cur = self.targets[idx]
         delta = bm.goal - cur
         delta[2] = (delta[2] + np.pi) % (2 * np.pi) - np.pi
@@ -248,27 +198,22 @@ class Robot:
 
     def base_pose(self) -> tuple[float, float, float]:
         q = self.qpos()
-        return tuple(float(q[self.index(n)]) for n in BASE_JOINTS)  # type: ignore[return-value]
+        base = self.description.base_joints
+        return tuple(float(q[self.index(n)]) for n in base)  # type: ignore[return-value]
 
 
-def _group(name: str) -> str:
-    if name in BASE_JOINTS:
-        return "base"
-    if name in FINGER_JOINTS:
-        return "finger"
-    if name in HEAD_JOINTS:
-        return "head"
-    if name == "torso_lift_joint":
-        return "torso"
-    return "arm"
-
-
-def load_fetch(
-    scene: sapien.Scene, base_xy_yaw: tuple[float, float, float], gripper_opening_m: float
+def load_robot(
+    scene: sapien.Scene,
+    description: RobotDescription,
+    base_xy_yaw: tuple[float, float, float],
+    gripper_opening_m: float,
 ) -> Robot:
+    """Load the robot at its stow pose with its base at ``base_xy_yaw``; its parallel grippers
+    open to ``gripper_opening_m`` at most."""
+    d = description
     loader = scene.create_urdf_loader()
     loader.fix_root_link = True
-    builder = loader.load_file_as_articulation_builder(fetch_urdf_path())
+    builder = loader.load_file_as_articulation_builder(d.urdf_path())
     for link in builder.link_builders:
         # SAPIEN loads a URDF "continuous" joint (the Fetch's three roll joints) as PhysX's
         # wrapped revolute: a drive target past about 2 pi makes the joint spin for ever
@@ -277,22 +222,28 @@ def load_fetch(
         if joint.joint_type == "revolute" and not np.isfinite(np.asarray(joint.limits)).any():
             joint.joint_type = "revolute_unwrapped"
     art = builder.build()
-    art.set_name("fetch")
+    art.set_name(d.name)
     joints = art.get_active_joints()
     names = [j.name for j in joints]
+    fingers = {
+        n: len(e.finger_joints)
+        for e in d.effectors
+        if isinstance(e, ParallelGripper)
+        for n in e.finger_joints
+    }
     for j in joints:
-        stiffness, damping, force = DRIVES[_group(j.name)]
-        j.set_drive_properties(stiffness, damping, force, "force")
-        if j.name in FINGER_JOINTS:
-            j.set_limits([[0.0, gripper_opening_m / 2]])
+        drive = d.drive(j.name)
+        j.set_drive_properties(drive.stiffness, drive.damping, drive.force_limit, "force")
+        if j.name in fingers:
+            j.set_limits([[0.0, gripper_opening_m / fingers[j.name]]])
     for link in art.get_links():
-        if link.name in BASE_LINKS:
+        if link.name in d.base_links:
             ignore_floor_contacts(link)
     qpos = np.zeros(len(names))
-    for n, v in STOW_QPOS.items():
+    for n, v in d.stow_pose.items():
         qpos[names.index(n)] = v
-    for n, v in zip(BASE_JOINTS, base_xy_yaw, strict=True):
+    for n, v in zip(d.base_joints, base_xy_yaw, strict=True):
         qpos[names.index(n)] = v
     art.set_qpos(qpos)
     art.set_qvel(np.zeros(len(names)))
-    return Robot(articulation=art, joint_names=names, targets=qpos.copy())
+    return Robot(description=d, articulation=art, joint_names=names, targets=qpos.copy())

@@ -13,10 +13,10 @@ import cv2
 import numpy as np
 import sapien
 
+from services import robots
 from services.common.geometry import matrix_to_quat_wxyz, rot_z, rpy_to_matrix
-from services.world.trays import TraySize, load_trays
 from services.sim.layout import PlacedObject, sample_layout
-from services.sim.robot import Robot, ignore_floor_contacts, load_fetch
+from services.sim.robot import Robot, ignore_floor_contacts, load_robot
 from services.world.spec import (
     Catalog,
     Furniture,
@@ -27,6 +27,7 @@ from services.world.spec import (
     Shape,
     load_catalog,
 )
+from services.world.trays import TraySize, load_trays
 
 # SAPIEN cylinders lie along x; our object frames put cylinder axes along z.
 _CYL_TO_Z = sapien.Pose(q=matrix_to_quat_wxyz(np.array([[0, 0, -1], [0, 1, 0], [1, 0, 0.0]])))
@@ -380,8 +381,11 @@ def build_world(spec: Scene, seed: int | None = None, with_robot: bool = True) -
     robot = None
     if with_robot:
         b = spec.robot.base
-        robot = load_fetch(
-            scene, (b.x_m, b.y_m, np.deg2rad(b.yaw_deg)), spec.robot.gripper_opening_m
+        robot = load_robot(
+            scene,
+            robots.by_name(spec.robot.model),
+            (b.x_m, b.y_m, np.deg2rad(b.yaw_deg)),
+            spec.robot.gripper_opening_m,
         )
     return World(
         spec=spec,

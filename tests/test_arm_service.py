@@ -1,4 +1,4 @@
-"""Arm control through the bus: IK pose goals, gripper feedback, a real friction grasp in SAPIEN.
+"""Arm control through the bus: IK pose goals, effector feedback, a real friction grasp in SAPIEN.
 
 The service sees joint states only; the test reads the can's true pose as the evaluator would.
 """
@@ -12,14 +12,21 @@ import numpy as np
 import pytest
 
 from services.arm.kinematics import Chain
-from services.arm.messages import ArmReply, GripperCommand, PathGoal, PoseGoal
-from services.arm.robot_model import FETCH
+from services.arm.messages import (
+    ArmReply,
+    EffectorAction,
+    EffectorCommand,
+    PathGoal,
+    PoseGoal,
+)
 from services.arm.service import ArmService
 from services.bus import keys
 from services.bus.codec import NDArray
 from services.bus.config import BusConfig, open_session
 from services.bus.messages import Ack
-from services.bus.rpc import call
+from services.bus.rpc import RpcError, call
+from services.robots.description import EffectorKind
+from services.robots.fetch import FETCH
 from services.sim.host import SimHost, SimHostConfig
 
 SCENE = """
@@ -40,8 +47,8 @@ def _pose(xyz) -> NDArray:
 
 
 def test_fk_matches_the_simulated_robot() -> None:
-    from services.world.spec import load_scene
     from services.sim.world import build_world
+    from services.world.spec import load_scene
 
     world = build_world(load_scene("home_tidyup"))
     robot = world.robot
@@ -94,22 +101,29 @@ def test_top_down_grasp_lifts_the_can(arm) -> None:
         goal = PoseGoal(tcp_to_world=_pose([x, y, z]), duration_s=duration_s, torso_m=0.0)
         return call(session, keys.arm_skill("move_pose"), goal, ArmReply, timeout_s=120)
 
-    opened = call(
-        session, keys.arm_skill("gripper"), GripperCommand(opening_m=0.12), ArmReply, timeout_s=60
-    )
+    def effector(action: EffectorAction, opening_m: float) -> ArmReply:
+        cmd = EffectorCommand(effector="gripper", action=action, opening_m=opening_m)
+        return call(session, keys.arm_skill("effector"), cmd, ArmReply, timeout_s=60)
+
+    def state() -> ArmReply:
+        return call(session, keys.arm_skill("effector_state"), Ack(), ArmReply, timeout_s=30)
+
+    opened = effector(EffectorAction.RELEASE, 0.12).effector
+    assert opened.name == "gripper" and opened.kind is EffectorKind.PARALLEL_GRIPPER
     assert opened.opening_m == pytest.approx(0.12, abs=0.005) and not opened.holding
-    open_now = call(session, keys.arm_skill("grip_state"), Ack(), ArmReply, timeout_s=30)
-    assert not open_now.holding  # (open as commanded: nothing held)
+    assert opened.vacuum_kpa is None
+    assert not state().effector.holding  # (open as commanded: nothing held)
     assert move(height + 0.15, 3.0).ok
     reply = move(height - 0.035, 1.5)
     assert reply.ok, reply.reason
-    closed = call(
-        session, keys.arm_skill("gripper"), GripperCommand(opening_m=0.0), ArmReply, timeout_s=60
-    )
+    assert not reply.effector.holding  # (around the can, still open)
+    closed = effector(EffectorAction.GRIP, 0.0).effector
     assert closed.holding and closed.opening_m == pytest.approx(0.066, abs=0.006)
-    assert move(height + 0.25, 2.5).ok
+    lifted = move(height + 0.25, 2.5)
+    assert lifted.ok and lifted.effector.holding  # a move's reply says what the hand holds
     assert can.pose.p[2] > 0.2  # evaluator's view: the can left the floor with the hand
-    held = call(session, keys.arm_skill("grip_state"), Ack(), ArmReply, timeout_s=30)
+    held = state().effector
+    assert held.name == "gripper" and held.kind is EffectorKind.PARALLEL_GRIPPER
     assert held.holding and held.opening_m == pytest.approx(closed.opening_m, abs=0.003)
 
     # The fingers are coupled (the Fetch's one-motor linkage): the can stays centred between
@@ -125,6 +139,25 @@ def test_top_down_grasp_lifts_the_can(arm) -> None:
         t = tcp.entity_pose.to_transformation_matrix()
         off_axis = float((np.asarray(can.pose.p) - t[:3, 3]) @ t[:3, 1])
         assert abs(off_axis) < 0.0006, (tilt_deg, off_axis)
+
+
+def test_an_unknown_effector_is_refused(arm) -> None:
+    _, session = arm
+    cmd = EffectorCommand(effector="suction", action=EffectorAction.GRIP)
+    with pytest.raises(RpcError) as err:
+        call(session, keys.arm_skill("effector"), cmd, ArmReply, timeout_s=30)
+    assert err.value.code == "bad_request" and "no effector 'suction'" in err.value.message
+
+
+def test_the_arm_chain_is_built_from_the_description() -> None:
+    """The URDF's chains to the TCP and the head camera run through the description's joint
+    groups: the base, the torso, then the arm (what IK moves) or the head."""
+    chain = ArmService(session=None).chain
+    body = [*FETCH.base_joints, FETCH.torso_joint]
+    assert chain.movable_names == [*body, *FETCH.arm_joints]
+    assert chain.active == list(FETCH.arm_joints)
+    head = Chain.from_urdf(FETCH.urdf_path(), FETCH.root_link, FETCH.head_camera_link, [])
+    assert head.movable_names == [*body, *FETCH.head_joints]
 
 
 def _line(a, b, n: int) -> NDArray:
@@ -313,12 +346,10 @@ def _pose_at(xyz, yaw: float) -> np.ndarray:
 def test_only_the_folded_arm_counts_as_tucked() -> None:
     """The untuck template runs only from the folded stow posture, not from a hand held high
     beside the base with a wide shoulder pan (it swung a held object 65 deg there)."""
-    from services.sim.robot import STOW_QPOS
-
-    assert FETCH.is_tucked(STOW_QPOS)
+    assert FETCH.is_tucked(FETCH.stow_pose)
     carry = {**FETCH.ready_pose, "shoulder_pan_joint": 1.2, "shoulder_lift_joint": -0.3}
     assert not FETCH.is_tucked(carry)
-    assert not FETCH.is_tucked({**STOW_QPOS, "elbow_flex_joint": 1.0})
+    assert not FETCH.is_tucked({**FETCH.stow_pose, "elbow_flex_joint": 1.0})
 
 
 def test_a_continuous_joint_is_solved_the_nearest_turn_from_where_it_is() -> None:
@@ -447,3 +478,48 @@ def test_a_pose_relative_to_the_base_is_reached_while_the_base_drives(arm) -> No
         PoseGoal(tcp_to_world=NDArray.of(back @ goal), duration_s=3.0, torso_m=0.2), 0.0
     )
     assert not world.ok and world.position_error_m > 0.3, world
+
+
+def test_the_robot_client_grips_and_releases_with_the_descriptions_gripper(bus_session) -> None:
+    """RobotClient.gripper(opening_m) keeps its signature: 0 is a grip (close on what is
+    between), more a release to that gap; holding() reads the effector state."""
+    from services.arm.messages import EffectorState
+    from services.bus.service import Service
+    from services.skills.client import RobotClient
+
+    got: list[EffectorCommand] = []
+
+    class FakeArm(Service):
+        def on_start(self) -> None:
+            self.serve(keys.arm_skill("effector"), EffectorCommand, self.effector)
+            self.serve(keys.arm_skill("effector_state"), Ack, self.state)
+
+        def _reply(self, holding: bool) -> ArmReply:
+            kind = EffectorKind.PARALLEL_GRIPPER
+            state = EffectorState(name="gripper", kind=kind, holding=holding, opening_m=0.07)
+            return ArmReply(ok=True, effector=state)
+
+        def effector(self, cmd: EffectorCommand) -> ArmReply:
+            got.append(cmd)
+            return self._reply(holding=cmd.action is EffectorAction.GRIP)
+
+        def state(self, _req: Ack) -> ArmReply:
+            return self._reply(holding=bool(got) and got[-1].action is EffectorAction.GRIP)
+
+    arm = FakeArm("arm", session=bus_session).start()
+    client = RobotClient(bus_session)
+    try:
+        assert not client.gripper(0.12).effector.holding
+        assert not client.holding()
+        closed = client.gripper(0.0, duration_s=0.3)
+        assert closed.effector.holding and closed.effector.opening_m == 0.07
+        assert client.holding()
+        assert [(c.effector, c.action, c.opening_m, c.duration_s) for c in got] == [
+            ("gripper", EffectorAction.RELEASE, 0.12, 0.8),
+            ("gripper", EffectorAction.GRIP, 0.0, 0.3),
+        ]
+        with pytest.raises(ValueError, match="opening_m"):
+            client.gripper(-0.01)
+    finally:
+        client.close()
+        arm.stop()

@@ -80,6 +80,12 @@ def liveliness_events(session: zenoh.Session) -> tuple[queue.Queue, zenoh.Subscr
     return events, sub
 
 
+def test_arm_skills_are_named_in_keys_only() -> None:
+    assert keys.arm_skill("effector", "robot1") == "stowbot/robot1/arm/effector"
+    with pytest.raises(ValueError, match="no arm skill 'gripper'"):
+        keys.arm_skill("gripper")
+
+
 # --- config -------------------------------------------------------------------------------
 @pytest.mark.parametrize(
     "endpoint",

@@ -6,6 +6,7 @@ import msgspec
 import numpy as np
 import pytest
 
+from services.arm.messages import ArmReply, EffectorAction, EffectorCommand, EffectorState
 from services.bus import codec
 from services.bus.codec import DecodeError, NDArray
 from services.bus.messages import (
@@ -25,6 +26,7 @@ from services.bus.messages import (
     SimOp,
     SimStatus,
 )
+from services.robots.description import EffectorKind
 
 
 def rgbd(h: int = 4, w: int = 6) -> RGBDFrame:
@@ -89,6 +91,20 @@ MESSAGES = [
     HealthRequest(),
     Ack(detail="done"),
     ErrorReply(code="bad_request", message="nope"),
+    EffectorCommand(effector="gripper", action=EffectorAction.GRIP, opening_m=0.0),
+    EffectorCommand(effector="cup", action=EffectorAction.RELEASE, duration_s=0.3),
+    ArmReply(ok=True),
+    ArmReply(
+        ok=True,
+        effector=EffectorState(
+            name="gripper", kind=EffectorKind.PARALLEL_GRIPPER, holding=True, opening_m=0.066
+        ),
+    ),
+    ArmReply(
+        ok=False,
+        reason="lost the seal",
+        effector=EffectorState(name="cup", kind=EffectorKind.SUCTION_CUP, vacuum_kpa=12.5),
+    ),
 ]
 
 
@@ -159,6 +175,40 @@ def test_malformed_frame_is_rejected(data: bytes, problem: str) -> None:
 def test_ndarray_checks_at_construction(kwargs: dict, problem: str) -> None:
     with pytest.raises(ValueError, match=problem):
         NDArray(**kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs, problem",
+    [
+        ({"action": EffectorAction.GRIP, "opening_m": -0.01}, "opening_m must be in"),
+        ({"action": EffectorAction.RELEASE, "opening_m": 0.5}, "opening_m must be in"),
+        ({"action": EffectorAction.RELEASE, "opening_m": 0.0}, "a release opens"),
+        ({"action": "squeeze"}, "action must be one of"),
+        ({"action": None}, "action must be one of"),
+        ({"action": EffectorAction.GRIP, "duration_s": 0.0}, "duration_s must be in"),
+        ({"action": EffectorAction.GRIP, "effector": ""}, "effector must be a name"),
+    ],
+    ids=[
+        "negative",
+        "too-wide",
+        "release-to-closed",
+        "unknown-action",
+        "no-action",
+        "instant",
+        "no-name",
+    ],
+)
+def test_effector_command_checks_at_construction(kwargs: dict, problem: str) -> None:
+    with pytest.raises(ValueError, match=problem):
+        EffectorCommand(**{"effector": "gripper", **kwargs})
+
+
+def test_effector_command_takes_an_action_by_its_value() -> None:
+    cmd = EffectorCommand(effector="gripper", action="release", opening_m=0.1)
+    assert cmd.action is EffectorAction.RELEASE
+    payload = {"type": "EffectorCommand", "effector": "gripper", "action": "squeeze"}
+    with pytest.raises(DecodeError):
+        codec.decode(msgspec.msgpack.encode(payload), EffectorCommand)
 
 
 @pytest.mark.parametrize(

@@ -17,11 +17,11 @@ import math
 import numpy as np
 
 from services.arm.kinematics import Chain, PathFailure, solve_ik, solve_path
-from services.arm.robot_model import FETCH
-from services.world.spec import load_scene
+from services.robots.fetch import FETCH
 from services.tidyup.flow import CARRY_OFFSET_M, SET_DOWN_SPOTS_M, TidyupConfig
 from services.tidyup.grasp import top_down_pose
 from services.tidyup.site import site_map
+from services.world.spec import load_scene
 
 CHAIN = Chain.from_urdf(FETCH.urdf_path(), FETCH.root_link, FETCH.tcp_link, list(FETCH.arm_joints))
 SITE = site_map(load_scene("home_tidyup"))

@@ -16,17 +16,17 @@ from services.bus.config import BusConfig, open_session
 from services.bus.messages import SimTruth, TruthRequest
 from services.bus.rpc import call
 from services.bus.service import Service
-from services.world.trays import load_trays
 from services.evaluator.tidyup import score
 from services.packing.messages import PackReply, PackRequest
 from services.packing.service import PackingService
 from services.perception.service import PerceptionService
 from services.posture.service import PostureService
 from services.sim.host import SimHost, SimHostConfig
-from services.world.spec import SCENES_DIR, load_catalog, load_scene
 from services.tidyup.flow import Step, TidyupConfig
 from services.tidyup.service import TidyupService
 from services.tidyup.site import site_map
+from services.world.spec import SCENES_DIR, load_catalog, load_scene
+from services.world.trays import load_trays
 
 pytestmark = pytest.mark.render
 
@@ -165,8 +165,9 @@ def test_an_object_knocked_over_by_a_failed_grasp_is_adjusted_then_placed(tmp_pa
     close of the fingers leaves them open."""
     import msgspec
 
-    from services.arm.messages import ArmReply
+    from services.arm.messages import ArmReply, EffectorState
     from services.posture.messages import Decision
+    from services.robots.description import EffectorKind
 
     class FooledOnce(PostureService):
         calls = 0
@@ -181,11 +182,13 @@ def test_an_object_knocked_over_by_a_failed_grasp_is_adjusted_then_placed(tmp_pa
     class MissesOnce(ArmService):
         missed = False
 
-        def gripper(self, cmd):
+        def command_effector(self, cmd):
             if cmd.opening_m > 0.0 or MissesOnce.missed:
-                return super().gripper(cmd)
+                return super().command_effector(cmd)
             MissesOnce.missed = True
-            return ArmReply(ok=True, opening_m=0.14, holding=False)
+            kind = EffectorKind.PARALLEL_GRIPPER
+            open_ = EffectorState(name=cmd.effector, kind=kind, opening_m=0.14)
+            return ArmReply(ok=True, effector=open_)
 
     lying = "  - {type: coffee_can, posture: lying}\n"
     stack = Stack(_scene(tmp_path, [], extra=lying), arm=MissesOnce, posture=FooledOnce)
@@ -246,8 +249,9 @@ def test_no_feasible_placement_leaves_the_object_and_the_run_goes_on(tmp_path) -
 
 
 def test_a_failed_grasp_is_retried_then_the_object_is_skipped(tmp_path) -> None:
-    from services.arm.messages import ArmReply, GripperCommand, PathGoal, PoseGoal
+    from services.arm.messages import ArmReply, EffectorCommand, EffectorState, PathGoal, PoseGoal
     from services.bus.messages import Ack
+    from services.robots.description import EffectorKind
 
     closes = []
 
@@ -257,13 +261,15 @@ def test_a_failed_grasp_is_retried_then_the_object_is_skipped(tmp_path) -> None:
         def on_start(self) -> None:
             self.serve(keys.arm_skill("move_pose"), PoseGoal, lambda g: ArmReply(ok=True))
             self.serve(keys.arm_skill("move_path"), PathGoal, lambda g: ArmReply(ok=True))
-            self.serve(keys.arm_skill("gripper"), GripperCommand, self.gripper)
+            self.serve(keys.arm_skill("effector"), EffectorCommand, self.effector)
             self.serve(keys.arm_skill("stop"), Ack, lambda a: ArmReply(ok=True))
 
-        def gripper(self, cmd: GripperCommand) -> ArmReply:
+        def effector(self, cmd: EffectorCommand) -> ArmReply:
             if cmd.opening_m == 0.0:
                 closes.append(cmd)
-            return ArmReply(ok=True, opening_m=cmd.opening_m, holding=False)
+            kind = EffectorKind.PARALLEL_GRIPPER
+            state = EffectorState(name=cmd.effector, kind=kind, opening_m=cmd.opening_m)
+            return ArmReply(ok=True, effector=state)
 
     stack = Stack(_scene(tmp_path, ["tomato_soup_can"]), arm=None)
     arm = SlipperyArm("arm", session=stack.session).start()

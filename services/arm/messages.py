@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import enum
+
+import msgspec
+
 from services.bus.codec import Message, NDArray, register
+from services.robots.description import EffectorKind
 
 
 @register
@@ -52,14 +57,46 @@ class PathGoal(Message):
             raise ValueError(f"duration_s must be in (0, 60], got {self.duration_s}")
 
 
+class EffectorAction(enum.Enum):
+    GRIP = "grip"  # gripper: close to ``opening_m`` (0: on what is between); suction: on
+    RELEASE = "release"  # gripper: open to ``opening_m`` (None: its widest); suction: off
+
+
 @register
-class GripperCommand(Message):
-    opening_m: float  # finger gap to reach (0 = close on whatever is between the fingers)
+class EffectorCommand(Message):
+    """Grip or release with one of the robot's end effectors (by its description's name)."""
+
+    effector: str
+    action: EffectorAction
+    opening_m: float | None = None  # gripper: the finger gap to reach (see EffectorAction)
     duration_s: float = 0.8
 
     def __post_init__(self) -> None:
-        if not (0.0 <= self.opening_m <= 0.3):
-            raise ValueError(f"opening_m must be in [0, 0.3], got {self.opening_m}")
+        if not isinstance(self.effector, str) or not self.effector:
+            raise ValueError(f"effector must be a name, got {self.effector!r}")
+        if not isinstance(self.action, EffectorAction):
+            try:
+                self.action = EffectorAction(self.action)
+            except ValueError:
+                known = [a.value for a in EffectorAction]
+                raise ValueError(f"action must be one of {known}, got {self.action!r}") from None
+        if self.opening_m is not None:
+            if not (0.0 <= self.opening_m <= 0.3):
+                raise ValueError(f"opening_m must be in [0, 0.3], got {self.opening_m}")
+            if self.action is EffectorAction.RELEASE and self.opening_m == 0.0:
+                raise ValueError("a release opens: opening_m must be > 0 (or None: widest)")
+        if not (0.0 < self.duration_s <= 30.0):
+            raise ValueError(f"duration_s must be in (0, 30], got {self.duration_s}")
+
+
+class EffectorState(msgspec.Struct, kw_only=True):
+    """An end effector as it is: whether it holds something, and its kind's own reading."""
+
+    name: str
+    kind: EffectorKind
+    holding: bool = False  # gripper: the fingers stopped on something; suction: a seal
+    opening_m: float | None = None  # gripper: the gap between the finger pads
+    vacuum_kpa: float | None = None  # suction: the vacuum below ambient
 
 
 @register
@@ -67,5 +104,4 @@ class ArmReply(Message):
     ok: bool
     reason: str = ""
     position_error_m: float = 0.0  # TCP error after the move (from joint states and the URDF)
-    opening_m: float = 0.0  # finger gap after the move
-    holding: bool = False  # the fingers stopped on something (gap > the empty-closed gap)
+    effector: EffectorState | None = None  # the effector in use, after the move

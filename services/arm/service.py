@@ -9,7 +9,9 @@ Zenoh's callback threads):
 - ``arm/move_pose``: PoseGoal -> ArmReply
 - ``arm/move_path``: PathGoal -> ArmReply (through several poses in one motion; a joint jump
   between neighbouring IK solutions is refused)
-- ``arm/gripper``: GripperCommand -> ArmReply (``holding`` = fingers stopped on an object)
+- ``arm/effector``: EffectorCommand -> ArmReply (its ``effector`` state: ``holding`` = a
+  gripper's fingers stopped on an object)
+- ``arm/effector_state``: Ack -> ArmReply (the effector in use as it is, no command)
 - ``arm/stop``: Ack -> ArmReply (hold where the joints are now)
 
 A move takes the duration asked for, or longer where a joint would exceed its URDF speed
@@ -36,13 +38,21 @@ from services.arm.kinematics import (
     solve_ik,
     solve_path,
 )
-from services.arm.messages import ArmReply, GripperCommand, PathGoal, PoseGoal
-from services.arm.robot_model import FETCH, RobotModel
+from services.arm.messages import (
+    ArmReply,
+    EffectorAction,
+    EffectorCommand,
+    EffectorState,
+    PathGoal,
+    PoseGoal,
+)
 from services.bus import keys
 from services.bus.codec import NDArray
 from services.bus.messages import Ack, JointState, JointTargets, next_command_id
 from services.bus.rpc import QueuedServer, RpcError
 from services.bus.service import Service
+from services.robots.description import EndEffector, ParallelGripper, RobotDescription
+from services.robots.fetch import FETCH
 
 log = logging.getLogger(__name__)
 
@@ -64,7 +74,9 @@ def min_duration_s(points: np.ndarray, velocity_limits: np.ndarray) -> float:
 
 
 class ArmService(Service):
-    def __init__(self, model: RobotModel = FETCH, *, settle_tol: float = 0.005, **kwargs) -> None:
+    def __init__(
+        self, model: RobotDescription = FETCH, *, settle_tol: float = 0.005, **kwargs
+    ) -> None:
         super().__init__("arm", **kwargs)
         self.model = model
         self.chain = Chain.from_urdf(
@@ -86,7 +98,10 @@ class ArmService(Service):
         self._quit = threading.Event()
         self._moves = 0
         self._failures = 0
-        self._finger_goal_m: float | None = None  # the last gripper command's opening
+        # The effector in use (the last one commanded) and each gripper's last commanded
+        # opening (absent: none since the last stop).
+        self._effector: EndEffector = model.effector()
+        self._finger_goal_m: dict[str, float] = {}
 
     # --- lifecycle -----------------------------------------------------------------------
     def on_start(self) -> None:
@@ -94,8 +109,12 @@ class ArmService(Service):
         self._servers = [
             self.serve_queued(keys.arm_skill("move_pose", self.robot), PoseGoal, self.move_pose),
             self.serve_queued(keys.arm_skill("move_path", self.robot), PathGoal, self.move_path),
-            self.serve_queued(keys.arm_skill("gripper", self.robot), GripperCommand, self.gripper),
-            self.serve_queued(keys.arm_skill("grip_state", self.robot), Ack, self.grip_state),
+            self.serve_queued(
+                keys.arm_skill("effector", self.robot), EffectorCommand, self.command_effector
+            ),
+            self.serve_queued(
+                keys.arm_skill("effector_state", self.robot), Ack, self.effector_state
+            ),
             self.serve_queued(keys.arm_skill("stop", self.robot), Ack, self.stop_arm),
         ]
         self._worker = threading.Thread(target=self._work, name="arm-worker", daemon=True)
@@ -277,33 +296,50 @@ class ArmService(Service):
             ok=ok,
             reason="" if ok else f"stopped {err * 1000:.0f} mm from the goal (contact?)",
             position_error_m=err,
-            opening_m=self.model.opening(q),
+            effector=self._state_of(self._effector, q),
         )
 
-    def gripper(self, cmd: GripperCommand) -> ArmReply:
-        targets = self.model.finger_targets(cmd.opening_m)
-        self._finger_goal_m = cmd.opening_m
+    def command_effector(self, cmd: EffectorCommand) -> ArmReply:
+        try:
+            effector = self.model.effector(cmd.effector)
+        except KeyError as exc:
+            raise RpcError("bad_request", str(exc.args[0])) from None
+        if not isinstance(effector, ParallelGripper):
+            raise RpcError("unsupported", f"no {effector.kind.value} control yet ({effector.name})")
+        if cmd.opening_m is not None:
+            opening = cmd.opening_m
+        else:
+            opening = 0.0 if cmd.action is EffectorAction.GRIP else effector.max_opening_m
+        self._effector = effector
+        targets = effector.finger_targets(opening)
+        self._finger_goal_m[effector.name] = opening
         command_id = self._send(targets, cmd.duration_s)
         q = self._wait_settled(targets, command_id, timeout_s=30.0 + 10 * cmd.duration_s, tol=0.002)
-        return self._grip_reply(q)
+        return ArmReply(ok=True, effector=self._state_of(effector, q))
 
-    def grip_state(self, _req: Ack) -> ArmReply:
-        """The fingers as they are, no command: whether they hold something (stopped wider
-        than the last gripper command asked and than the empty closed gap)."""
-        return self._grip_reply(self.joints())
+    def effector_state(self, _req: Ack) -> ArmReply:
+        """The effector in use as it is, no command: whether it holds something (a gripper:
+        stopped wider than its last command asked and than its empty closed gap)."""
+        return ArmReply(ok=True, effector=self._state_of(self._effector, self.joints()))
 
-    def _grip_reply(self, q: dict[str, float]) -> ArmReply:
-        opening = self.model.opening(q)
-        goal = self._finger_goal_m
+    def _state_of(self, effector: EndEffector, q: dict[str, float]) -> EffectorState:
+        if not isinstance(effector, ParallelGripper):
+            return EffectorState(name=effector.name, kind=effector.kind)
+        opening = effector.opening(q)
+        goal = self._finger_goal_m.get(effector.name)
         holding = (
             goal is not None
             and goal < opening - 0.004
-            and opening > self.model.empty_closed_m + 0.004
+            and opening > effector.empty_closed_m + 0.004
         )
-        return ArmReply(ok=True, opening_m=opening, holding=holding)
+        return EffectorState(
+            name=effector.name, kind=effector.kind, holding=holding, opening_m=opening
+        )
 
     def stop_arm(self, _req: Ack) -> ArmReply:
         q = self.joints()
-        self._send({n: q[n] for n in (*self.model.arm_joints, *self.model.finger_joints)}, 0.0)
-        self._finger_goal_m = None
-        return ArmReply(ok=True, reason="holding position", opening_m=self.model.opening(q))
+        self._send({n: q[n] for n in (*self.model.arm_joints, *self.model.effector_joints)}, 0.0)
+        self._finger_goal_m.clear()
+        return ArmReply(
+            ok=True, reason="holding position", effector=self._state_of(self._effector, q)
+        )

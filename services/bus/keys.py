@@ -66,7 +66,14 @@ def packing_plan(robot: str = DEFAULT_ROBOT) -> str:
     return f"{ROOT}/{_seg(robot, 'robot')}/packing/plan"
 
 
+# The arm service's queryables (services/arm/service.py): pose and path goals, an end-effector
+# command (EffectorCommand), an effector's state without a command, and a stop.
+ARM_SKILLS = ("move_pose", "move_path", "effector", "effector_state", "stop")
+
+
 def arm_skill(skill: str, robot: str = DEFAULT_ROBOT) -> str:
+    if skill not in ARM_SKILLS:
+        raise ValueError(f"no arm skill {skill!r} (known: {', '.join(ARM_SKILLS)})")
     return f"{ROOT}/{_seg(robot, 'robot')}/arm/{_seg(skill, 'skill')}"
 
 

@@ -17,8 +17,13 @@ import numpy as np
 import zenoh
 
 from services.arm.kinematics import Chain
-from services.arm.messages import ArmReply, GripperCommand, PathGoal, PoseGoal
-from services.arm.robot_model import FETCH, RobotModel
+from services.arm.messages import (
+    ArmReply,
+    EffectorAction,
+    EffectorCommand,
+    PathGoal,
+    PoseGoal,
+)
 from services.bus import keys
 from services.bus.codec import NDArray, decode
 from services.bus.messages import (
@@ -33,18 +38,24 @@ from services.bus.messages import (
 from services.bus.rpc import RpcError, call
 from services.packing.messages import PackReply, PackRequest
 from services.perception.messages import ObjectsReply, ObjectsRequest, TrayReply, TrayRequest
-from services.task.errors import StepFailed, StepTimeout
 from services.posture.messages import (
     BaseFaceReply,
     BaseFaceRequest,
     PostureReply,
     PostureRequest,
 )
+from services.robots.description import RobotDescription
+from services.robots.fetch import FETCH
+from services.task.errors import StepFailed, StepTimeout
 
 
 class RobotClient:
     def __init__(
-        self, session: zenoh.Session, *, robot: str = keys.DEFAULT_ROBOT, model: RobotModel = FETCH
+        self,
+        session: zenoh.Session,
+        *,
+        robot: str = keys.DEFAULT_ROBOT,
+        model: RobotDescription = FETCH,
     ) -> None:
         self.session = session
         self.robot = robot
@@ -217,15 +228,33 @@ class RobotClient:
         )
         return self._call("arm", keys.arm_skill("move_path", self.robot), goal, ArmReply, 240.0)
 
+    def effector(self, cmd: EffectorCommand) -> ArmReply:
+        """Grip or release with an end effector (the arm service's ``effector``); the reply's
+        ``effector`` is its state after."""
+        return self._call("arm", keys.arm_skill("effector", self.robot), cmd, ArmReply, 120.0)
+
     def gripper(self, opening_m: float, duration_s: float = 0.8) -> ArmReply:
-        cmd = GripperCommand(opening_m=opening_m, duration_s=duration_s)
-        return self._call("arm", keys.arm_skill("gripper", self.robot), cmd, ArmReply, 120.0)
+        """The parallel gripper's fingers to a gap: 0 closes them on whatever is between
+        (a grip), more opens them to that gap (a release)."""
+        action = EffectorAction.GRIP if opening_m <= 0.0 else EffectorAction.RELEASE
+        cmd = EffectorCommand(
+            effector=self.model.gripper.name,
+            action=action,
+            opening_m=opening_m,
+            duration_s=duration_s,
+        )
+        return self.effector(cmd)
+
+    def effector_state(self) -> ArmReply:
+        """The effector in use as it is now, no command (the reply's ``effector``)."""
+        key = keys.arm_skill("effector_state", self.robot)
+        return self._call("arm", key, Ack(), ArmReply, 30.0)
 
     def holding(self) -> bool:
-        """Whether the fingers hold something as they are now (no gripper command: a closing
+        """Whether the effector holds something as it is now (no gripper command: a closing
         one to find out took 0.6 s)."""
-        reply = self._call("arm", keys.arm_skill("grip_state", self.robot), Ack(), ArmReply, 30.0)
-        return reply.holding
+        state = self.effector_state().effector
+        return state is not None and state.holding
 
     def stop_arm(self, force: bool = False) -> ArmReply | None:
         """Hold the arm where it is. ``force``: command the sim's drives directly (the arm
@@ -233,7 +262,7 @@ class RobotClient:
         if not force:
             return self._call("arm", keys.arm_skill("stop", self.robot), Ack(), ArmReply, 10.0)
         q = self.joints()
-        names = [*self.model.arm_joints, *self.model.finger_joints, self.model.torso_joint]
+        names = [*self.model.arm_joints, *self.model.effector_joints, self.model.torso_joint]
         hold = JointTargets(names=names, positions=[q[n] for n in names], duration_s=0.0)
         self._put(keys.joint_targets(self.robot), hold)
         return None

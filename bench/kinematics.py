@@ -18,7 +18,7 @@ from rich.console import Console
 from rich.table import Table
 
 from services.arm.kinematics import Chain, IKConfig, solve_ik
-from services.arm.robot_model import FETCH
+from services.robots.fetch import FETCH
 
 # The numpy chain (product of 4x4 joint transforms, Jacobian from the joint axes), measured
 # medians before pinocchio took over (same figures: one call, one IK iteration), on a quiet

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from services.arm.kinematics import Chain, solve_ik
-from services.arm.robot_model import FETCH
+from services.robots.fetch import FETCH
 
 ARM = Chain.from_urdf(FETCH.urdf_path(), FETCH.root_link, FETCH.tcp_link, list(FETCH.arm_joints))
 HEAD = Chain.from_urdf(FETCH.urdf_path(), FETCH.root_link, FETCH.head_camera_link, [])

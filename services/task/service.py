@@ -19,10 +19,10 @@ from contextlib import contextmanager
 import msgspec
 import zenoh
 
-from services.arm.robot_model import RobotModel
 from services.bus import keys
 from services.bus.codec import Message, register
 from services.bus.service import Service
+from services.robots.description import RobotDescription
 from services.skills.client import RobotClient
 from services.task.errors import StepFailed
 from services.task.runner import TaskEvent
@@ -45,7 +45,9 @@ class TaskEventMsg(Message):
 
 
 class TaskService(Service):
-    def __init__(self, name: str, required: tuple[str, ...], model: RobotModel, **kwargs) -> None:
+    def __init__(
+        self, name: str, required: tuple[str, ...], model: RobotDescription, **kwargs
+    ) -> None:
         super().__init__(name, **kwargs)
         self.required = required
         self.model = model

@@ -19,7 +19,7 @@ def set_aside(t: Tidy, item: Item) -> None:
     """A held object that cannot be placed goes down on the table beside the tray."""
     try:
         held = t.robot.gripper(0.0, duration_s=0.3)
-        if not held.holding or not t.at_storage():
+        if not held.effector.holding or not t.at_storage():
             return
         tcp, hand_yaw = t.motion.hand()
         spot = t.table_spot(1.0)

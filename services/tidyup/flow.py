@@ -163,7 +163,7 @@ class TidyupRun:
             # fingers are not closed to find out: they would take it from where it stands
             # (closed there on a can placed 33 mm off, they carried it off the tray and
             # knocked three objects over on the way).
-            if item.regrasped and t.robot.gripper(0.0, duration_s=0.3).holding:
+            if item.regrasped and t.robot.gripper(0.0, duration_s=0.3).effector.holding:
                 outcome.placed = False
                 outcome.skipped_reason = f"re-place: {exc.reason}"
                 carry.set_aside(t, item)

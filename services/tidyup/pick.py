@@ -94,8 +94,8 @@ def pick(t: Tidy, g: TopGrasp, lift_m: float = 0.12, in_turn: bool = False) -> t
         if not r.ok:
             return False, f"descend: {r.reason}"
     closed = t.robot.gripper(0.0)
-    if not closed.holding:
-        return False, f"fingers closed empty ({closed.opening_m * 1000:.0f} mm)"
+    if not closed.effector.holding:
+        return False, f"fingers closed empty ({closed.effector.opening_m * 1000:.0f} mm)"
     t.motion.lift_to(g.position_m, lift_m, torso)
     if not t.robot.holding():
         return False, "the object slipped out while lifting"

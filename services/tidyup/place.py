@@ -61,7 +61,7 @@ def pack(
         float((g.position_m[0] - ox) * 1000 / mm),
         float((oy - g.position_m[1]) * 1000 / mm),
     )
-    m = t.robot.model
+    m = t.robot.model.gripper
     # The palm's lower face above the tray floor when the object touches down (place()).
     palm_floor_mm = 1000 * (g.tcp_height_m + t.config.place_drop_m + m.palm_offset_m)
     reply = t.pack(
@@ -269,11 +269,11 @@ def _replace_grasp_and_place(
             t.motion.straight(above, g.yaw_rad, duration_s=down, torso_m=torso)
             raise StepFailed(f"down to the object: {r.reason}")
         closed = t.robot.gripper(0.0)
-        if closed.holding:
+        if closed.effector.holding:
             item.regrasped = True
             break
         # Open, up, and look again: a finger may have pushed it on the way down.
-        last = f"the fingers closed empty ({closed.opening_m * 1000:.0f} mm)"
+        last = f"the fingers closed empty ({closed.effector.opening_m * 1000:.0f} mm)"
         t.event(item.index, Step.REPLACE, "info", f"attempt {attempt + 1}: {last}")
         t.robot.gripper(g.opening_m)
         t.motion.straight(above, g.yaw_rad, duration_s=down, torso_m=torso)

@@ -7,7 +7,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from services.arm.robot_model import FETCH
+from services.robots.fetch import FETCH
 from services.task.runner import TaskEvent
 from services.task.service import TaskService
 from services.tidyup.context import ObjectOutcome, TidyupConfig

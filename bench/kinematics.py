@@ -17,7 +17,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from services.arm.kinematics import Chain, IKConfig, solve_ik
+from services.arm.ik import IKConfig, solve_ik
+from services.arm.kinematics import Chain
 from services.robots.fetch import FETCH
 
 # The numpy chain (product of 4x4 joint transforms, Jacobian from the joint axes), measured

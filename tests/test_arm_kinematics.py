@@ -14,7 +14,8 @@ import threading
 import numpy as np
 import pytest
 
-from services.arm.kinematics import Chain, solve_ik
+from services.arm.ik import solve_ik
+from services.arm.kinematics import Chain
 from services.robots.fetch import FETCH
 
 ARM = Chain.from_urdf(FETCH.urdf_path(), FETCH.root_link, FETCH.tcp_link, list(FETCH.arm_joints))

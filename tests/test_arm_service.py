@@ -282,7 +282,7 @@ def test_a_change_of_arm_configuration_keeps_the_hand_pointing_down() -> None:
     seeds): a plain joint-space blend between them tips the hand far off pointing down; the
     reconfiguration's waypoints (and the straight joint segments between them) keep it within
     3 deg, its height changing evenly, and end exactly at the goal configuration."""
-    from services.arm.kinematics import reconfiguration, solve_ik
+    from services.arm.ik import reconfiguration, solve_ik
 
     chain = _chain()
     q0 = {j.name: 0.0 for j in chain.movable} | {FETCH.torso_joint: 0.3} | FETCH.ready_pose
@@ -347,7 +347,7 @@ def test_a_continuous_joint_is_solved_the_nearest_turn_from_where_it_is() -> Non
     """IK from an arm whose roll joints have turned past +-pi: a solution found from another
     seed puts each continuous joint within half a turn of where it is (a whole turn more, the
     same hand pose, was commanded as a 6-9 rad swing of the arm)."""
-    from services.arm.kinematics import solve_ik
+    from services.arm.ik import solve_ik
 
     chain = _chain()
     names = chain.active
@@ -384,7 +384,7 @@ def test_the_straight_way_down_to_a_can_on_the_floor_from_a_wound_up_arm_has_no_
     posture held IK 2.0 mm from the goal (the tolerance is 2 mm), the solution taken from
     another seed lay 1.31 rad away, and the joint-space move made instead stopped 54 mm above
     the can (three runs of seed 0 in four: a demo and two replays)."""
-    from services.arm.kinematics import solve_path
+    from services.arm.ik import solve_path
 
     chain = _chain()
     q = {j.name: 0.0 for j in chain.movable} | {

@@ -16,7 +16,8 @@ import math
 
 import numpy as np
 
-from services.arm.kinematics import Chain, PathFailure, solve_ik, solve_path
+from services.arm.ik import PathFailure, solve_ik, solve_path
+from services.arm.kinematics import Chain
 from services.robots.fetch import FETCH
 from services.skills.motions import top_down_pose
 from services.tidyup.context import CARRY_OFFSET_M, SET_DOWN_SPOTS_M, TidyupConfig

@@ -17,7 +17,7 @@ Zenoh's callback threads):
 A move takes the duration asked for, or longer where a joint would exceed its URDF speed
 limit (a branch change at the start of a path can swing the wrist several radians). The way
 from the arm's configuration to a move's first pose keeps the hand pointing as it turns
-toward the goal (``kinematics.reconfiguration``) rather than blending the joints plainly,
+toward the goal (``ik.reconfiguration``) rather than blending the joints plainly,
 which swung a held object up to 65 deg off vertical; where joint limits leave no such way,
 the plain blend is made and logged.
 """
@@ -30,14 +30,8 @@ import time
 
 import numpy as np
 
-from services.arm.kinematics import (
-    Chain,
-    IKConfig,
-    PathFailure,
-    reconfiguration,
-    solve_ik,
-    solve_path,
-)
+from services.arm.ik import IKConfig, PathFailure, reconfiguration, solve_ik, solve_path
+from services.arm.kinematics import Chain
 from services.arm.messages import (
     ArmReply,
     EffectorAction,

@@ -14,7 +14,8 @@ import math
 
 import numpy as np
 
-from services.arm.kinematics import Chain, IKConfig, solve_ik
+from services.arm.ik import IKConfig, solve_ik
+from services.arm.kinematics import Chain
 from services.arm.messages import ArmReply
 from services.skills.client import RobotClient
 

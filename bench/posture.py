@@ -31,12 +31,10 @@ from services.posture.base_face import BaseFace, estimate_base_face
 from services.posture.dataset import TILTED, shown_posture, shows_default
 from services.posture.geometric import GeometricVerifier
 from services.posture.shape import (
-    UPSIDE_DOWN_LOOKS_DEFAULT,
     default_height_m,
     facing,
     model_surface,
 )
-from services.sim.layout import NON_DEFAULT_CHOICES
 from services.world.spec import ObjectModel, Posture, Scene, load_catalog, load_scene
 
 TARGET_VERIFIER = 0.96
@@ -72,11 +70,10 @@ def random_postures(spec: Scene, rng: np.random.Generator) -> Scene:
     catalog = load_catalog().objects
     objects = []
     for o in spec.objects:
-        category = catalog[o.type].category
         choices = (
             (Posture.DEFAULT, Posture.DEFAULT_ROTATED)
             if rng.random() < 0.5
-            else NON_DEFAULT_CHOICES[category]
+            else catalog[o.type].non_default_postures
         )
         objects.append(msgspec.structs.replace(o, posture=choices[int(rng.integers(len(choices)))]))
     return msgspec.structs.replace(spec, objects=objects, non_default_count=0)
@@ -85,9 +82,7 @@ def random_postures(spec: Scene, rng: np.random.Generator) -> Scene:
 def base_normals(model: ObjectModel) -> list[np.ndarray]:
     """Outward normals (object frame) of the faces that are a correct base."""
     down = [np.array([0.0, 0.0, -1.0])]
-    return (
-        down + [np.array([0.0, 0.0, 1.0])] if model.category in UPSIDE_DOWN_LOOKS_DEFAULT else down
-    )
+    return down + [np.array([0.0, 0.0, 1.0])] if model.upside_down_is_default else down
 
 
 def base_face_ok(found: BaseFace, rotation: np.ndarray, model: ObjectModel) -> bool:
@@ -162,7 +157,7 @@ def rendered_samples(scenes: int, seed: int, width: int | None) -> list[Sample]:
                         scene_seed=seed + i,
                         object_type=p.type,
                         shown=shown,
-                        truth=shows_default(shown, model.category),
+                        truth=shows_default(shown, model.upside_down_is_default),
                         p_default=p_default,
                         base_face_ok=face_ok,
                     )

@@ -29,6 +29,7 @@ from cli.prompts_images import (  # noqa: F401
 )
 from cli.prompts_images import app as images_app
 from services.posture.prompts import (
+    Category,
     CategoryPrompts,
     PromptEditError,
     PromptPair,
@@ -42,7 +43,7 @@ from services.posture.prompts import (
     with_pair_removed,
     with_selected,
 )
-from services.world.spec import Category, load_catalog
+from services.world.spec import load_catalog
 
 app = typer.Typer(
     no_args_is_help=True, help="CLIP prompt pairs per object category: edit, evaluate, tune."

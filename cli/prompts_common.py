@@ -10,8 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from services.posture.prompts import CategoryPrompts
-from services.world.spec import Category
+from services.posture.prompts import Category, CategoryPrompts
 
 console = Console()
 

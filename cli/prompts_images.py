@@ -35,6 +35,7 @@ from services.posture.dataset import (
 from services.posture.evaluation import Evaluation, ImageResult, Verifiers, contact_sheet, evaluate
 from services.posture.fusion import Decision
 from services.posture.prompts import (
+    Category,
     CategoryMap,
     CategoryPrompts,
     PromptEditError,
@@ -43,6 +44,7 @@ from services.posture.prompts import (
     load_all,
     load_category,
     load_category_map,
+    prompts_dir,
     save_category,
     with_pair_added,
     with_selected,
@@ -50,7 +52,6 @@ from services.posture.prompts import (
 from services.posture.verdict import VerifierResult
 from services.world.spec import (
     Catalog,
-    Category,
     ObjectPlacement,
     Pose2D,
     Posture,
@@ -134,6 +135,7 @@ def capture_fig9(
 
     spec = load_scene(scene_name)
     catalog = load_catalog()
+    category_map = load_category_map(prompts_dir(), catalog)
     seed = spec.seed if seed is None else seed
     area = spec.search_area
     if area is None:
@@ -142,7 +144,8 @@ def capture_fig9(
     camera = None
     with console.status("rendering") as status:
         for obj_type in dict.fromkeys(o.type for o in spec.objects):
-            category = catalog.objects[obj_type].category
+            model = catalog.objects[obj_type]
+            category = category_of(obj_type, category_map, catalog)
             for k, ((posture, yaw), (dx, dy)) in enumerate(
                 zip(FIG9_PLAN[category], FIG9_SPOTS_M, strict=True), start=1
             ):
@@ -170,7 +173,7 @@ def capture_fig9(
                     commanded_posture=posture.value,
                     yaw_deg=yaw,
                     shown_posture=shown,
-                    is_default=shows_default(shown, category),
+                    is_default=shows_default(shown, model.upside_down_is_default),
                 )
                 write_image(out, label, frame.rgb, mask, points, support)
                 labels.append(label)

@@ -4,59 +4,59 @@
 # (size_m = full extents) or cylinders (radius_m, height_m; axis = local z), posed in the object
 # frame with xyz_m and rpy_deg. Colours are RGB(A) in 0..1.
 #
-# category: can | bottle | box | others  (the tidy-up paper's Table I groups)
+# non_default_postures: the resting postures other than the default one it is found in, of
+#          lying, lying_other, upside_down (all three unless given); one left out rests and
+#          looks as the default one does (a can upside down stands; a box upside down too).
+#          What CLIP calls it (the tidy-up paper's Table I groups) is the posture service's
+#          mapping: prompts/categories.yaml.
 # markers: faces that carry an ArUco marker (store products), by face name (+x -x +y -y +z -z),
 #          with marker id and side length.
 objects:
   # --- tidy-up paper: the five YCB objects ------------------------------------------------
   tomato_soup_can:
-    category: can
+    non_default_postures: [lying]
     mass_kg: 0.349
     friction: 1.5
     parts:
       - {shape: cylinder, radius_m: 0.033, height_m: 0.101, color: [0.80, 0.12, 0.10]}
   coffee_can:
-    category: can
+    non_default_postures: [lying]
     mass_kg: 0.414
     friction: 1.5
     parts:
       - {shape: cylinder, radius_m: 0.051, height_m: 0.139, color: [0.12, 0.22, 0.55]}
   chips_can:
-    category: can
+    non_default_postures: [lying]
     mass_kg: 0.205
     friction: 1.5
     parts:
       - {shape: cylinder, radius_m: 0.0375, height_m: 0.250, color: [0.95, 0.55, 0.10]}
   mustard_bottle:
-    category: bottle
     mass_kg: 0.431
     friction: 1.5
     parts:
       - {shape: box, size_m: [0.095, 0.058, 0.150], xyz_m: [0, 0, -0.020], color: [0.98, 0.85, 0.10]}
       - {shape: cylinder, radius_m: 0.016, height_m: 0.040, xyz_m: [0.020, 0, 0.075], color: [0.98, 0.85, 0.10]}
   cracker_box:
-    category: box
+    non_default_postures: [lying, lying_other]
     mass_kg: 0.411
     friction: 1.5
     parts:
       - {shape: box, size_m: [0.160, 0.060, 0.210], color: [0.75, 0.10, 0.10]}
   # --- irregular objects (packing beyond rectangles and discs) -----------------------------
   l_block:
-    category: others
     mass_kg: 0.250
     friction: 1.5
     parts:
       - {shape: box, size_m: [0.140, 0.050, 0.060], xyz_m: [0.0, -0.045, 0.0], color: [0.20, 0.60, 0.30]}
       - {shape: box, size_m: [0.050, 0.090, 0.060], xyz_m: [-0.045, 0.025, 0.0], color: [0.20, 0.60, 0.30]}
   mug:
-    category: others
     mass_kg: 0.300
     friction: 1.5
     parts:
       - {shape: cylinder, radius_m: 0.040, height_m: 0.095, color: [0.90, 0.90, 0.85]}
       - {shape: box, size_m: [0.030, 0.012, 0.060], xyz_m: [0.053, 0, 0.0], color: [0.90, 0.90, 0.85]}
   banana:
-    category: others
     mass_kg: 0.120
     friction: 1.5
     parts:
@@ -64,7 +64,6 @@ objects:
       - {shape: box, size_m: [0.060, 0.034, 0.036], xyz_m: [0.0, 0.0, 0], color: [0.95, 0.85, 0.20]}
       - {shape: box, size_m: [0.070, 0.032, 0.035], xyz_m: [0.060, 0.012, 0], rpy_deg: [0, 0, 25], color: [0.95, 0.85, 0.20]}
   bowl:
-    category: others
     mass_kg: 0.200
     friction: 1.5
     parts:
@@ -73,7 +72,6 @@ objects:
       - {shape: cylinder, radius_m: 0.058, height_m: 0.035, xyz_m: [0, 0, -0.002], color: [0.30, 0.55, 0.85]}
   # --- store paper: convenience-store products with ArUco markers (6x6, 8 mm) ---------------
   rice_ball:
-    category: others
     mass_kg: 0.110
     friction: 0.8
     deformable: true
@@ -83,7 +81,6 @@ objects:
       - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
       - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
   sandwich:
-    category: others
     mass_kg: 0.160
     friction: 0.8
     deformable: true
@@ -93,7 +90,6 @@ objects:
       - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
       - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
   juice:
-    category: bottle
     mass_kg: 0.220
     friction: 0.8
     deformable: true
@@ -103,7 +99,6 @@ objects:
       - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
       - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
   stick_salad:
-    category: others
     mass_kg: 0.150
     friction: 1.0
     parts:
@@ -112,7 +107,6 @@ objects:
       - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
       - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
   coleslaw:
-    category: others
     mass_kg: 0.180
     friction: 1.0
     parts:
@@ -121,7 +115,7 @@ objects:
       - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
       - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
   lunch_box:
-    category: box
+    non_default_postures: [lying, lying_other]
     mass_kg: 0.450
     friction: 1.0
     parts:

@@ -26,6 +26,7 @@ from services.posture.geometric import GeometricVerifier
 from services.posture.messages import BaseFaceReply, BaseFaceRequest, PostureReply, PostureRequest
 from services.posture.prompts import (
     DEFAULT_PROMPTS_DIR,
+    Category,
     PromptEditError,
     PromptPair,
     category_path,
@@ -40,7 +41,7 @@ from services.posture.prompts import (
 from services.posture.service import PostureService
 from services.posture.shape import default_height_m, facing, model_surface
 from services.posture.verdict import VerifierResult
-from services.world.spec import Category, load_catalog
+from services.world.spec import load_catalog
 
 CATALOG = load_catalog()
 FLOOR = Plane(normal=np.array([0.0, 0.0, 1.0]), offset_m=0.0)

@@ -22,8 +22,8 @@ import cli.prompts
 from services.common.geometry import rot_x
 from services.perception.pointcloud import Plane
 from services.posture.dataset import ImageLabel, ImageSet, load_labels, write_image, write_labels
-from services.posture.prompts import category_path, load_category
-from services.world.spec import SCENES_DIR, Category
+from services.posture.prompts import Category, category_path, load_category
+from services.world.spec import SCENES_DIR
 
 app = typer.Typer()
 app.add_typer(cli.prompts.app, name="prompts")

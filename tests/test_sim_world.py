@@ -14,7 +14,7 @@ from services.camera.driver import CameraDriver
 from services.lidar.driver import LidarDriver
 from services.robots.fetch import FETCH
 from services.sim.world import build_world, settle
-from services.world.spec import Posture, load_scene
+from services.world.spec import Posture, Shape, load_scene
 
 
 def _poses(world) -> dict[str, np.ndarray]:
@@ -97,7 +97,7 @@ def test_head_depth_matches_geometry(tidyup_world) -> None:
         if placed.posture not in (Posture.DEFAULT, Posture.DEFAULT_ROTATED):
             continue
         model = world.catalog.objects[placed.type]
-        if model.category.value not in ("can",):
+        if [p.shape for p in model.parts] != [Shape.CYLINDER]:  # (a can)
             continue
         height = model.parts[0].height_m
         top = entity.pose.to_transformation_matrix() @ np.array([0, 0, height / 2, 1.0])

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from services.bus.messages import SimTruth, TrueFurniture, TrueObject
-from services.posture.shape import UPSIDE_DOWN_LOOKS_DEFAULT, model_surface
+from services.posture.shape import model_surface
 from services.world.spec import ObjectModel
 from services.world.trays import TraySize
 
@@ -53,7 +53,7 @@ def tilt_deg(obj: TrueObject, model: ObjectModel) -> float:
     0 for the categories where it looks default)."""
     up = _rotation(obj)[:, 2]
     c = float(np.clip(up[2], -1.0, 1.0))
-    if model.category in UPSIDE_DOWN_LOOKS_DEFAULT:
+    if model.upside_down_is_default:
         c = abs(c)
     return math.degrees(math.acos(c))
 

@@ -19,8 +19,8 @@ import numpy as np
 
 from services.common.yamlio import ConfigError, atomic_write_text, load_typed
 from services.perception.pointcloud import Plane
-from services.posture.shape import UPSIDE_DOWN_LOOKS_DEFAULT
-from services.world.spec import Category, Posture
+from services.posture.prompts import Category
+from services.world.spec import Posture
 
 LABELS_FILE = "labels.json"
 TILTED = "tilted"  # resting on no face of its box (leaning, or still moving)
@@ -40,19 +40,19 @@ def shown_posture(rotation: np.ndarray, commanded: Posture) -> str:
     return {2: Posture.UPSIDE_DOWN, 1: Posture.LYING, 0: Posture.LYING_OTHER}[k].value
 
 
-def shows_default(shown: str, category: Category) -> bool:
+def shows_default(shown: str, upside_down_is_default: bool) -> bool:
+    """Whether the posture ``shown`` counts as default for an object (upside down too where
+    ``upside_down_is_default``: see ``ObjectModel.non_default_postures``)."""
     if shown == TILTED:
         return False
     posture = Posture(shown)
-    return posture.is_default or (
-        posture is Posture.UPSIDE_DOWN and category in UPSIDE_DOWN_LOOKS_DEFAULT
-    )
+    return posture.is_default or (posture is Posture.UPSIDE_DOWN and upside_down_is_default)
 
 
 class ImageLabel(msgspec.Struct, kw_only=True, forbid_unknown_fields=True, frozen=True):
     name: str
     object_type: str
-    category: Category  # the catalog's: what the object is (prompts may map it elsewhere)
+    category: Category  # the prompt category it was captured as (the posture mapping's)
     commanded_posture: str  # the posture it was put down in (services.world.spec.Posture)
     yaw_deg: float
     shown_posture: str  # the posture it came to rest in: a Posture value or "tilted"

@@ -19,9 +19,9 @@ from services.posture.clip_verifier import ClipVerifier, crop_to_mask
 from services.posture.dataset import LabelledImage
 from services.posture.fusion import Decision, FusedVerdict, FusionConfig, fuse
 from services.posture.geometric import GeometricVerifier
-from services.posture.prompts import CategoryMap, CategoryPrompts, category_of
+from services.posture.prompts import Category, CategoryMap, CategoryPrompts, category_of
 from services.posture.verdict import VerifierResult, unavailable
-from services.world.spec import Catalog, Category
+from services.world.spec import Catalog
 
 
 @dataclass(kw_only=True)

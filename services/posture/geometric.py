@@ -27,13 +27,12 @@ import numpy as np
 from services.common.geometry import rot_x, rot_y
 from services.perception.pointcloud import Plane
 from services.posture.shape import (
-    UPSIDE_DOWN_LOOKS_DEFAULT,
     hull_area_m2,
     min_area_rect_m,
     model_surface,
 )
 from services.posture.verdict import VerifierResult, unavailable
-from services.world.spec import Category, ObjectModel, Posture
+from services.world.spec import ObjectModel, Posture
 
 NAME = "geometric"
 
@@ -50,7 +49,6 @@ class GeometricConfig:
     height_percentile: float = 99.5  # robust top of the cloud
     unmodelled_sigmas: float = 4.0  # a posture further than this (in sigmas) does not fit
     min_points: int = 30
-    upside_down_is_default: frozenset[Category] = UPSIDE_DOWN_LOOKS_DEFAULT
     model_spacing_m: float = 0.003
 
     def __post_init__(self) -> None:
@@ -123,7 +121,7 @@ def resting_poses(model: ObjectModel, config: GeometricConfig) -> list[RestingPo
         p = points @ rotation.T
         heights = p[:, 2] - p[:, 2].min()
         is_default = posture is Posture.DEFAULT or (
-            posture is Posture.UPSIDE_DOWN and model.category in config.upside_down_is_default
+            posture is Posture.UPSIDE_DOWN and model.upside_down_is_default
         )
         out.append(
             RestingPose(

@@ -13,6 +13,7 @@ The folder is ``$STOWBOT_PROMPTS`` when set, else the repository's ``prompts/``.
 
 from __future__ import annotations
 
+import enum
 import os
 from pathlib import Path
 
@@ -25,7 +26,19 @@ from services.common.yamlio import (
     atomic_write_text,
     load_typed,
 )
-from services.world.spec import Catalog, Category
+from services.world.spec import Catalog
+
+
+class Category(enum.Enum):
+    """The prompt categories (the tidy-up paper's Table I): what CLIP is asked about an object.
+    Which object type is which is this package's mapping (``prompts/categories.yaml``), not
+    the catalog's: an object it does not list is ``others``."""
+
+    CAN = "can"
+    BOTTLE = "bottle"
+    BOX = "box"
+    OTHERS = "others"
+
 
 PROMPTS_ENV = "STOWBOT_PROMPTS"
 DEFAULT_PROMPTS_DIR = Path(__file__).resolve().parents[2] / "prompts"
@@ -137,12 +150,11 @@ def load_category_map(directory: Path, catalog: Catalog) -> CategoryMap:
 
 
 def category_of(object_type: str, category_map: CategoryMap, catalog: Catalog) -> Category:
-    """The prompt category of an object type: the map's entry, else the catalog's category."""
-    if object_type in category_map.types:
-        return category_map.types[object_type]
-    if object_type in catalog.objects:
-        return catalog.objects[object_type].category
-    raise KeyError(f"unknown object type {object_type!r}")
+    """The prompt category of an object type: the map's entry, else ``others`` (Table I's
+    group for everything else)."""
+    if object_type not in catalog.objects:
+        raise KeyError(f"unknown object type {object_type!r}")
+    return category_map.types.get(object_type, Category.OTHERS)
 
 
 # --- edit (pure: each returns a new, validated value) ---------------------------------------

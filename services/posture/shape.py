@@ -14,11 +14,10 @@ import cv2
 import numpy as np
 
 from services.common.geometry import rpy_to_matrix
-from services.world.spec import Category, ObjectModel, Part, Shape
+from services.world.spec import ObjectModel, Part, Shape
 
 # An upside-down can or box rests, and looks, like its default posture (as the sim's layout
 # treats it): for these categories it counts as default.
-UPSIDE_DOWN_LOOKS_DEFAULT = frozenset({Category.CAN, Category.BOX})
 
 
 def _grid(n_u: int, n_v: int) -> tuple[np.ndarray, np.ndarray]:

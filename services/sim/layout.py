@@ -12,15 +12,7 @@ import numpy as np
 
 from services.common.geometry import rot_x, rot_y, rot_z
 from services.world.geometry import part_points
-from services.world.spec import Category, ObjectModel, Posture, Scene
-
-NON_DEFAULT_CHOICES = {
-    # A can or box upside down looks (and rests) like its default posture: only lying counts.
-    Category.CAN: (Posture.LYING,),
-    Category.BOX: (Posture.LYING, Posture.LYING_OTHER),
-    Category.BOTTLE: (Posture.LYING, Posture.LYING_OTHER, Posture.UPSIDE_DOWN),
-    Category.OTHERS: (Posture.LYING, Posture.LYING_OTHER, Posture.UPSIDE_DOWN),
-}
+from services.world.spec import ObjectModel, Posture, Scene
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -80,7 +72,7 @@ def sample_layout(
         if spec.posture is not None:
             posture = spec.posture
         elif i in non_default:
-            choices = NON_DEFAULT_CHOICES[model.category]
+            choices = model.non_default_postures
             posture = choices[int(rng.integers(len(choices)))]
         else:
             posture = (Posture.DEFAULT, Posture.DEFAULT_ROTATED)[int(rng.integers(2))]

@@ -37,11 +37,16 @@ class Shape(enum.Enum):
     CYLINDER = "cylinder"
 
 
-class Category(enum.Enum):
-    CAN = "can"
-    BOTTLE = "bottle"
-    BOX = "box"
-    OTHERS = "others"
+class Posture(enum.Enum):
+    DEFAULT = "default"
+    DEFAULT_ROTATED = "default_rotated"  # default posture, another yaw (Fig. 9's 2nd default)
+    LYING = "lying"  # on its side (rotated 90 deg about local x)
+    LYING_OTHER = "lying_other"  # on another side (rotated 90 deg about local y)
+    UPSIDE_DOWN = "upside_down"
+
+    @property
+    def is_default(self) -> bool:
+        return self in (Posture.DEFAULT, Posture.DEFAULT_ROTATED)
 
 
 class Part(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
@@ -77,19 +82,39 @@ class MarkerSpec(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
         _within("side_m", self.side_m, 0.002, 0.2)
 
 
+NON_DEFAULT = (Posture.LYING, Posture.LYING_OTHER, Posture.UPSIDE_DOWN)
+
+
 class ObjectModel(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
-    category: Category
     mass_kg: float
     friction: float = 1.0
     deformable: bool = False  # store paper: film-wrapped products that suction cannot seal on
     parts: list[Part]
     markers: list[MarkerSpec] = []
+    # The resting postures other than its default one that it is found in (a scene's
+    # non-default objects are drawn from these, in this order). A posture left out rests and
+    # looks as the default one does: a can or a box upside down stands as it should, a can
+    # lying on another side lies as it does on the first.
+    non_default_postures: list[Posture] = msgspec.field(default_factory=lambda: list(NON_DEFAULT))
 
     def __post_init__(self) -> None:
         _within("mass_kg", self.mass_kg, 0.001, 50.0)
         _within("friction", self.friction, 0.0, 5.0)
         if not self.parts:
             raise ValueError("an object needs at least one part")
+        wrong = [p.value for p in self.non_default_postures if p not in NON_DEFAULT]
+        if wrong or not self.non_default_postures:
+            raise ValueError(
+                "non_default_postures: one or more of "
+                f"{', '.join(p.value for p in NON_DEFAULT)}, got {wrong or 'none'}"
+            )
+        if len(set(self.non_default_postures)) != len(self.non_default_postures):
+            raise ValueError("non_default_postures: each posture once")
+
+    @property
+    def upside_down_is_default(self) -> bool:
+        """Upside down it rests and looks as in its default posture (a can, a box)."""
+        return Posture.UPSIDE_DOWN not in self.non_default_postures
 
 
 class Catalog(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
@@ -198,18 +223,6 @@ class Furniture(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
                 raise ValueError("a shelf needs at least two tiers (tiers_m)")
             if sorted(self.tiers_m) != list(self.tiers_m):
                 raise ValueError("tiers_m must be increasing")
-
-
-class Posture(enum.Enum):
-    DEFAULT = "default"
-    DEFAULT_ROTATED = "default_rotated"  # default posture, another yaw (Fig. 9's 2nd default)
-    LYING = "lying"  # on its side (rotated 90 deg about local x)
-    LYING_OTHER = "lying_other"  # on another side (rotated 90 deg about local y)
-    UPSIDE_DOWN = "upside_down"
-
-    @property
-    def is_default(self) -> bool:
-        return self in (Posture.DEFAULT, Posture.DEFAULT_ROTATED)
 
 
 class ObjectPlacement(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):

@@ -75,6 +75,19 @@ class Stack:
             on_event=self.events.append,
         )
 
+    def run_one(self, **config):
+        """The run's one outcome; more or fewer fail with what the run did (the steps that
+        failed or said something), so a rare failure can be read from the log."""
+        outcomes = self.run(**config)
+        if len(outcomes) != 1:
+            said = [
+                f"{e.item_index} {e.step} {e.phase}: {e.detail}"
+                for e in self.events
+                if e.phase in ("failed", "info")
+            ]
+            pytest.fail(f"{len(outcomes)} outcomes, one expected: {outcomes}\n" + "\n".join(said))
+        return outcomes[0]
+
     def truth(self) -> SimTruth:
         return call(self.session, keys.SIM_TRUTH, TruthRequest(), SimTruth, timeout_s=60)
 
@@ -88,7 +101,7 @@ class Stack:
 def test_an_upright_can_goes_onto_the_tray(tmp_path) -> None:
     stack = Stack(_scene(tmp_path, ["tomato_soup_can"]))
     try:
-        (outcome,) = stack.run()
+        outcome = stack.run_one()
         assert outcome.placed, outcome
         assert outcome.object_type == "tomato_soup_can"
         scores = score(stack.truth(), stack.catalog, load_trays())
@@ -112,7 +125,7 @@ def test_a_lying_can_is_stood_up_then_placed(tmp_path) -> None:
     lying = "  - {type: coffee_can, posture: lying}\n"
     stack = Stack(_scene(tmp_path, [], extra=lying))
     try:
-        (outcome,) = stack.run()
+        outcome = stack.run_one()
         infos = [e.detail for e in stack.events if e.phase == "info"]
         assert outcome.adjusted and outcome.placed, (outcome, infos)
         verdicts = [e.detail.split(":")[0] for e in stack.events if e.step == Step.VERIFY]
@@ -137,7 +150,7 @@ def test_a_box_too_wide_to_grasp_where_it_lies_is_pushed_up_onto_its_base_then_p
     lying = "  - {type: cracker_box, posture: lying, pose: {x_m: 1.15, y_m: 0.0, yaw_deg: 90}}\n"
     stack = Stack(_scene(tmp_path, [], extra=lying))
     try:
-        (outcome,) = stack.run()
+        outcome = stack.run_one()
         infos = [e.detail for e in stack.events if e.phase == "info"]
         assert outcome.adjusted and outcome.placed, (outcome, infos)
         assert any("pushing it over its base edge" in d for d in infos), infos
@@ -188,7 +201,7 @@ def test_an_object_knocked_over_by_a_failed_grasp_is_adjusted_then_placed(tmp_pa
     lying = "  - {type: coffee_can, posture: lying}\n"
     stack = Stack(_scene(tmp_path, [], extra=lying), arm=MissesOnce, posture=FooledOnce)
     try:
-        (outcome,) = stack.run()
+        outcome = stack.run_one()
         said = [(e.step, e.phase, e.detail) for e in stack.events if e.detail]
         assert MissesOnce.missed and outcome.adjusted and outcome.placed, (outcome, said)
         knocked = ("grasp", "failed", "a failed grasp knocked it out of its default posture")
@@ -202,7 +215,7 @@ def test_an_object_knocked_over_by_a_failed_grasp_is_adjusted_then_placed(tmp_pa
 def test_an_object_too_wide_to_grasp_is_skipped_with_the_reason(tmp_path) -> None:
     stack = Stack(_scene(tmp_path, ["bowl"]))
     try:
-        (outcome,) = stack.run()
+        outcome = stack.run_one()
         assert not outcome.placed
         assert "no grasp" in outcome.skipped_reason and "across" in outcome.skipped_reason
     finally:
@@ -269,7 +282,7 @@ def test_a_failed_grasp_is_retried_then_the_object_is_skipped(tmp_path) -> None:
     stack = Stack(_scene(tmp_path, ["tomato_soup_can"]), arm=None)
     arm = SlipperyArm("arm", session=stack.session).start()
     try:
-        (outcome,) = stack.run(grasp_attempts=2)
+        outcome = stack.run_one(grasp_attempts=2)
         assert not outcome.placed
         assert outcome.skipped_reason.startswith("grasp failed 2 times: fingers closed empty")
         grasp_infos = [e for e in stack.events if e.step == Step.GRASP and e.phase == "info"]
@@ -285,7 +298,7 @@ def test_a_step_past_its_timeout_is_cut_off_and_the_arm_held(tmp_path) -> None:
     when it returns), the arm holds where it is, and the object is given up with the reason."""
     stack = Stack(_scene(tmp_path, ["tomato_soup_can"]))
     try:
-        (outcome,) = stack.run(step_timeouts_s={"grasp": 1.0})
+        outcome = stack.run_one(step_timeouts_s={"grasp": 1.0})
         assert not outcome.placed
         assert outcome.skipped_reason == "grasp timed out (1 s)"
         grasp = {e.phase: e for e in stack.events if e.step == Step.GRASP}
@@ -315,7 +328,7 @@ def test_an_object_off_its_plan_is_picked_up_and_put_back(tmp_path) -> None:
 
     packing = OffPacker("packing", session=stack.session).start()
     try:
-        (outcome,) = stack.run()
+        outcome = stack.run_one()
         why = [e.detail for e in stack.events if e.step in (Step.CHECK, Step.REPLACE) and e.detail]
         assert outcome.placed and outcome.replaced, (outcome, why)
         seen = [
@@ -376,7 +389,7 @@ def test_a_placement_blocked_on_the_way_down_is_planned_again_with_a_wider_margi
 
     packing = OntoTheCan("packing", session=stack.session).start()
     try:
-        (outcome,) = stack.run()
+        outcome = stack.run_one()
         infos = [e.detail for e in stack.events if e.step == Step.PLACE and e.phase == "info"]
         assert outcome.placed, (outcome, infos)
         assert margins == [None, TidyupConfig().blocked_margin_mm], margins

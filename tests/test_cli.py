@@ -90,6 +90,7 @@ EXPECTED = (*PROCESSES, "camera-head", "lidar-base")  # the sim host runs the se
 
 
 @pytest.mark.render
+@pytest.mark.slow
 def test_up_runs_processes_that_status_sees(tmp_path) -> None:
     endpoint = free_tcp_endpoint()
     env = {**os.environ, "COLUMNS": "200"}

@@ -9,9 +9,8 @@ from __future__ import annotations
 
 import functools
 import importlib
-import importlib.util
-import pkgutil
 from dataclasses import dataclass
+from pathlib import Path
 from types import ModuleType
 
 import services
@@ -52,13 +51,13 @@ class TaskSpec:
 def tasks() -> dict[str, TaskSpec]:
     """The registered tasks by name: every ``services/<name>/task.py`` with its ``TASK``."""
     found: dict[str, TaskSpec] = {}
-    for info in pkgutil.iter_modules(services.__path__):
-        module = f"services.{info.name}.task"
-        if not info.ispkg or importlib.util.find_spec(module) is None:
-            continue
+    # (Looked for as files: importing every package to ask would load them all, 1.2 s.)
+    for path in sorted(p for root in services.__path__ for p in Path(root).glob("*/task.py")):
+        name = path.parent.name
+        module = f"services.{name}.task"
         spec = getattr(importlib.import_module(module), "TASK", None)
-        if not isinstance(spec, TaskSpec) or spec.name != info.name:
-            raise TypeError(f"{module}.TASK is not a TaskSpec named {info.name!r}")
+        if not isinstance(spec, TaskSpec) or spec.name != name:
+            raise TypeError(f"{module}.TASK is not a TaskSpec named {name!r}")
         found[spec.name] = spec
     return dict(sorted(found.items()))
 

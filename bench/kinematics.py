@@ -1,4 +1,4 @@
-"""``stowbot bench kinematics``: the arm chain's FK + Jacobian call and one IK iteration, in µs.
+"""The arm chain's FK + Jacobian call and one IK iteration, in µs (``stowbot bench kinematics``).
 
 Fetch's chain from its URDF (root -> gripper_link, the 7 arm joints active), on seeded random
 configurations within the joint limits: the median time of one ``Chain.jacobian`` (the tip
@@ -10,12 +10,9 @@ figures of the numpy chain pinocchio replaced, measured before the change.
 from __future__ import annotations
 
 import time
-from typing import Annotated
+from dataclasses import dataclass
 
 import numpy as np
-import typer
-from rich.console import Console
-from rich.table import Table
 
 from services.arm.ik import IKConfig, solve_ik
 from services.arm.kinematics import Chain
@@ -28,7 +25,11 @@ from services.robots.fetch import FETCH
 NUMPY_JACOBIAN_US = 390.0
 NUMPY_IK_ITERATION_US = 505.0
 
-console = Console()
+
+@dataclass(kw_only=True, frozen=True)
+class KinematicsFigures:
+    jacobian_us: float  # median FK + Jacobian call
+    ik_iteration_us: float  # median IK iteration
 
 
 def _configurations(chain: Chain, count: int, seed: int) -> list[dict[str, float]]:
@@ -68,26 +69,20 @@ def ik_iteration_us(chain: Chain, goals: list[dict[str, float]]) -> float:
     return float(np.median(per)) * 1e6
 
 
-def kinematics(
-    configurations: Annotated[int, typer.Option(min=1, help="Random configurations.")] = 200,
-    repeat: Annotated[int, typer.Option(min=1, help="Calls timed per configuration.")] = 50,
-    goals: Annotated[int, typer.Option(min=1, help="IK goals (random reachable poses).")] = 40,
-    seed: Annotated[int, typer.Option(help="Seed of the configurations and goals.")] = 0,
-) -> tuple[float, float]:
-    """FK + Jacobian µs per call and µs per IK iteration (pinocchio), beside the numpy chain's."""
-    chain = Chain.from_urdf(
+def fetch_arm() -> Chain:
+    """Fetch's arm chain: root -> gripper_link, the 7 arm joints active."""
+    return Chain.from_urdf(
         FETCH.urdf_path(), FETCH.root_link, FETCH.tcp_link, list(FETCH.arm_joints)
     )
-    jac = jacobian_us(chain, _configurations(chain, configurations, seed), repeat)
-    ik = ik_iteration_us(chain, _configurations(chain, goals, seed + 1))
-    table = Table(title="Fetch arm chain (root -> gripper_link, 7 active joints): medians")
-    for column in ("", "pinocchio (now)", "numpy chain (before)", "speed-up"):
-        table.add_column(column, justify="right" if column else "left")
-    for label, ours, before in (
-        ("FK + Jacobian, µs per call", jac, NUMPY_JACOBIAN_US),
-        ("IK iteration, µs", ik, NUMPY_IK_ITERATION_US),
-    ):
-        table.add_row(label, f"{ours:.1f}", f"{before:.0f}", f"{before / ours:.0f}x")
-    console.print(table)
-    console.print("[dim]numpy chain: medians measured before the change, on a quiet machine[/]")
-    return jac, ik
+
+
+def measure_kinematics(
+    configurations: int = 200, repeat: int = 50, goals: int = 40, seed: int = 0
+) -> KinematicsFigures:
+    """Both medians on Fetch's arm: ``configurations`` random configurations, each call timed
+    ``repeat`` times; ``goals`` IK goals (the tip poses of other random configurations)."""
+    chain = fetch_arm()
+    return KinematicsFigures(
+        jacobian_us=jacobian_us(chain, _configurations(chain, configurations, seed), repeat),
+        ik_iteration_us=ik_iteration_us(chain, _configurations(chain, goals, seed + 1)),
+    )

@@ -6,20 +6,19 @@ random yaw and non-overlapping spots inside the tray. The robot looks at the sea
 (object detection + Fig. 4 masks, IoU against each object's true footprint) and at the tray
 (corner error against the true inner rim corners; dynamic tray mask IoU against the true
 footprints of the objects on it). Perception sees only the rendered frames.
+
+``stowbot bench perception`` prints the figures (a table, a progress bar).
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING
 
 import msgspec
 import numpy as np
-import typer
-from rich.console import Console
-from rich.progress import Progress
-from rich.table import Table
 
 from services.perception.config import MaskConfig, TrayConfig
 from services.perception.masks import object_mask
@@ -30,8 +29,6 @@ from services.world.trays import load_trays, tray_name, tray_size
 
 if TYPE_CHECKING:
     from services.sim.staging import Views
-
-console = Console()
 
 TIDYUP_TYPES = (
     "tomato_soup_can,coffee_can,chips_can,mustard_bottle,cracker_box,l_block,mug,banana,bowl"
@@ -44,6 +41,8 @@ TARGET_OBJECT_IOU = 0.85  # issue 3
 @dataclass(kw_only=True)
 class PerceptionFigures:
     seeds: list[int]  # the seeds scored
+    scene: str = ""  # the scene the seeds were drawn from
+    camera: tuple[int, int] = (0, 0)  # the head camera's width and height (px)
     skipped_seeds: list[tuple[int, str]] = field(default_factory=list)  # (seed, why)
     corner_errors_mm: list[float] = field(default_factory=list)  # 4 per located tray
     object_ious: list[float] = field(default_factory=list)  # per true object (0 = missed)
@@ -56,10 +55,6 @@ class PerceptionFigures:
     trays_missed: int = 0
     detect_s: list[float] = field(default_factory=list)
     tray_s: list[float] = field(default_factory=list)
-
-
-def _median(values: list[float]) -> float:
-    return float(np.median(values)) if values else float("nan")
 
 
 def tray_objects_for_seed(spec: Scene, seed: int, types: list[str], tries: int = 1000) -> Scene:
@@ -144,92 +139,42 @@ def score_seed(views: Views, mm_per_px: float, figures: PerceptionFigures) -> No
     figures.tray_free_ious.append(mask_score.free_iou)
 
 
-def figures_table(f: PerceptionFigures, title: str) -> Table:
-    ious = np.array(f.object_ious)
-    default = np.array(f.object_default, bool)
-    corners = np.array(f.corner_errors_mm)
-    table = Table("figure", "ours", "target", title=title)
-    table.add_row(
-        "tray corner error, median (mm)",
-        f"{_median(f.corner_errors_mm):.2f}",
-        f"<= {TARGET_CORNER_MM:g}",
-    )
-    if len(corners):
-        table.add_row(
-            "tray corner error, 95th pct / max (mm)",
-            f"{np.percentile(corners, 95):.2f} / {corners.max():.2f}",
-            "",
-        )
-    table.add_row("trays not found", f"{f.trays_missed} of {len(f.seeds)}", "0")
-    table.add_row(
-        "object-mask IoU, median (all objects)",
-        f"{_median(f.object_ious):.3f}",
-        f">= {TARGET_OBJECT_IOU:g}",
-    )
-    table.add_row("  default postures", f"{_median(ious[default].tolist()):.3f}", "")
-    table.add_row(
-        "  non-default postures (before adjustment)", f"{_median(ious[~default].tolist()):.3f}", ""
-    )
-    table.add_row("objects detected", f"{f.objects_detected} of {f.objects_true}", "all")
-    table.add_row("false detections", str(f.false_positives), "0")
-    table.add_row(
-        "tray-mask IoU, occupied area, median", f"{_median(f.tray_occupied_ious):.3f}", ""
-    )
-    table.add_row("tray-mask IoU, free area, median", f"{_median(f.tray_free_ious):.3f}", "")
-    table.add_row(
-        "detection + masks per frame, median (ms)", f"{1000 * _median(f.detect_s):.0f}", ""
-    )
-    table.add_row("tray + tray mask per frame, median (ms)", f"{1000 * _median(f.tray_s):.0f}", "")
-    return table
-
-
-def bench_perception(
-    scenes: Annotated[int, typer.Option(min=1, help="Number of seeded scenes.")] = 20,
-    scene: Annotated[str, typer.Option(help="Scene with a search area and objects on a tray.")] = (
-        "home_tidyup_tray_occupied"
-    ),
-    first_seed: Annotated[int, typer.Option(help="Seeds run first_seed, first_seed + 1, ...")] = 0,
-    width: Annotated[
-        int | None, typer.Option(help="Head camera width (default: the scene's).")
-    ] = None,
-    mm_per_px: Annotated[float, typer.Option(help="Mask resolution, mm per pixel.")] = 1.0,
-    tray_objects: Annotated[
-        str, typer.Option(help="Types drawn for the objects on the tray.")
-    ] = TIDYUP_TYPES,
-) -> PerceptionFigures:
-    """Perception accuracy: tray corners, object masks and the tray mask over seeded scenes."""
-    from services.sim.staging import build_views, head_camera
+def unknown_types(types: list[str]) -> list[str]:
+    """Those of ``types`` the object catalog does not have (sorted)."""
     from services.world.spec import load_catalog
 
+    return sorted(set(types) - set(load_catalog().objects))
+
+
+def run_perception(
+    scene: str,
+    scenes: int,
+    first_seed: int,
+    width: int | None,
+    mm_per_px: float,
+    types: list[str],
+    step: Callable[[], None] = lambda: None,
+) -> PerceptionFigures:
+    """Score ``scenes`` seeds of ``scene`` from ``first_seed`` on (a seed the sim finds no
+    layout for is skipped, up to ``scenes`` of them); ``step()`` after each scored seed."""
+    from services.sim.staging import build_views, head_camera
+
     base = load_scene(scene)
-    types = [t.strip() for t in tray_objects.split(",") if t.strip()]
-    unknown = sorted(set(types) - set(load_catalog().objects))
-    if not types or unknown:
-        raise typer.BadParameter(f"unknown object types: {', '.join(unknown) or '(none given)'}")
-    figures = PerceptionFigures(seeds=[])
-    with Progress(console=console, transient=True) as progress:
-        task = progress.add_task("rendering and scoring scenes", total=scenes)
-        seed = first_seed
-        views = None
-        while len(figures.seeds) < scenes and len(figures.skipped_seeds) <= scenes:
-            spec = tray_objects_for_seed(base, seed, types)
-            try:
-                # `views` keeps the last world alive while the next is built: with no SAPIEN
-                # scene left the renderer is torn down and the next frame recompiles shaders.
-                views = build_views(spec, seed, width)
-            except ValueError as exc:  # the sim found no layout for this seed
-                figures.skipped_seeds.append((seed, str(exc)))
-            else:
-                score_seed(views, mm_per_px, figures)
-                figures.seeds.append(seed)
-                progress.advance(task)
-            seed += 1
     cam = head_camera(base, width)
-    title = (
-        f"perception over {len(figures.seeds)} scenes of {scene} "
-        f"(head camera {cam.width}x{cam.height})"
-    )
-    console.print(figures_table(figures, title))
-    for seed, why in figures.skipped_seeds:
-        console.print(f"seed {seed} skipped: {why}")
+    figures = PerceptionFigures(seeds=[], scene=scene, camera=(cam.width, cam.height))
+    seed = first_seed
+    views = None
+    while len(figures.seeds) < scenes and len(figures.skipped_seeds) <= scenes:
+        spec = tray_objects_for_seed(base, seed, types)
+        try:
+            # `views` keeps the last world alive while the next is built: with no SAPIEN
+            # scene left the renderer is torn down and the next frame recompiles shaders.
+            views = build_views(spec, seed, width)
+        except ValueError as exc:  # the sim found no layout for this seed
+            figures.skipped_seeds.append((seed, str(exc)))
+        else:
+            score_seed(views, mm_per_px, figures)
+            figures.seeds.append(seed)
+            step()
+        seed += 1
     return figures

@@ -1,4 +1,4 @@
-"""``stowbot bench posture``: the geometric verifier and base-face estimation against targets.
+"""The geometric verifier and base-face estimation against targets (``stowbot bench posture``).
 
 1. Seeded random postures, rendered: the home tidy-up scene with each of its five objects put
    down in a random posture (half default, half not) at a random spot and yaw, seen from the
@@ -11,19 +11,17 @@
 
 This is an evaluator: it reads the sim's object poses, but only to label what each object
 shows and to match detections to objects; the verifier and the base-face estimate see points.
+The figures are plain functions of a seed; the CLI adds the progress bars and the tables.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Annotated
 
 import msgspec
 import numpy as np
-import typer
-from rich.console import Console
-from rich.table import Table
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.transform import Rotation
 
@@ -47,8 +45,6 @@ SETTLE_S = 1.5
 SEARCH_AREA_M = (0.7, 1.1)
 SHAPE_VIEW, ONE_VIEW = "3D shape", "one view"
 BASE_FACE_TYPES = ("cracker_box", "tomato_soup_can", "coffee_can", "chips_can", "mustard_bottle")
-
-console = Console()
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -106,7 +102,11 @@ def _build_random(
     raise RuntimeError(f"no room for the objects after {tries} layouts: {last}")
 
 
-def rendered_samples(scenes: int, seed: int, width: int | None) -> list[Sample]:
+def rendered_samples(
+    scenes: int, seed: int, width: int | None, step: Callable[[], None] = lambda: None
+) -> list[Sample]:
+    """``scenes`` rendered scenes of random postures: a sample per object; ``step()`` after
+    each scene."""
     from services.camera.driver import CameraDriver
     from services.common.geometry import quat_wxyz_to_matrix
     from services.perception.objects import detect_objects
@@ -121,47 +121,46 @@ def rendered_samples(scenes: int, seed: int, width: int | None) -> list[Sample]:
     rng = np.random.default_rng(seed)
     verifier = GeometricVerifier()
     samples: list[Sample] = []
-    with console.status("rendering") as status:
-        for i in range(scenes):
-            status.update(f"rendering random postures: scene {i + 1}/{scenes}")
-            spec, world = _build_random(base, rng, seed + i, build_world)
-            settle(world, SETTLE_S)
-            look_at_search_area(world)
-            settle(world, 0.1)
-            frame = CameraDriver(world, head_camera(spec, width)).capture()
-            found = detect_objects(frame)
-            placed = list(world.objects.values())
-            # Labelling and matching only: where each object is and how it rests.
-            truth_xy = np.array([e.pose.p[:2] for _, e in placed])
-            seen_xy = np.array([o.centroid_m[:2] for o in found.objects]).reshape(-1, 2)
-            cost = np.linalg.norm(truth_xy[:, None] - seen_xy[None], axis=2)
-            rows, cols = linear_sum_assignment(cost) if len(seen_xy) else ([], [])
-            match = {r: c for r, c in zip(rows, cols, strict=True) if cost[r, c] < MATCH_RADIUS_M}
-            for k, (p, entity) in enumerate(placed):
-                model = world.catalog.objects[p.type]
-                rotation = quat_wxyz_to_matrix(entity.pose.q)
-                shown = shown_posture(rotation, p.posture)
-                p_default, face_ok = None, None
-                if k in match:
-                    obj = found.objects[match[k]]
-                    p_default = verifier.verify(
-                        obj.points_world, found.support, p.type, model
-                    ).p_default
-                    if shown != TILTED:
-                        found_face = estimate_base_face(
-                            obj.points_world, default_height_m=default_height_m(model)
-                        )
-                        face_ok = base_face_ok(found_face, rotation, model)
-                samples.append(
-                    Sample(
-                        scene_seed=seed + i,
-                        object_type=p.type,
-                        shown=shown,
-                        truth=shows_default(shown, model.upside_down_is_default),
-                        p_default=p_default,
-                        base_face_ok=face_ok,
+    for i in range(scenes):
+        spec, world = _build_random(base, rng, seed + i, build_world)
+        settle(world, SETTLE_S)
+        look_at_search_area(world)
+        settle(world, 0.1)
+        frame = CameraDriver(world, head_camera(spec, width)).capture()
+        found = detect_objects(frame)
+        placed = list(world.objects.values())
+        # Labelling and matching only: where each object is and how it rests.
+        truth_xy = np.array([e.pose.p[:2] for _, e in placed])
+        seen_xy = np.array([o.centroid_m[:2] for o in found.objects]).reshape(-1, 2)
+        cost = np.linalg.norm(truth_xy[:, None] - seen_xy[None], axis=2)
+        rows, cols = linear_sum_assignment(cost) if len(seen_xy) else ([], [])
+        match = {r: c for r, c in zip(rows, cols, strict=True) if cost[r, c] < MATCH_RADIUS_M}
+        for k, (p, entity) in enumerate(placed):
+            model = world.catalog.objects[p.type]
+            rotation = quat_wxyz_to_matrix(entity.pose.q)
+            shown = shown_posture(rotation, p.posture)
+            p_default, face_ok = None, None
+            if k in match:
+                obj = found.objects[match[k]]
+                p_default = verifier.verify(
+                    obj.points_world, found.support, p.type, model
+                ).p_default
+                if shown != TILTED:
+                    found_face = estimate_base_face(
+                        obj.points_world, default_height_m=default_height_m(model)
                     )
+                    face_ok = base_face_ok(found_face, rotation, model)
+            samples.append(
+                Sample(
+                    scene_seed=seed + i,
+                    object_type=p.type,
+                    shown=shown,
+                    truth=shows_default(shown, model.upside_down_is_default),
+                    p_default=p_default,
+                    base_face_ok=face_ok,
                 )
+            )
+        step()
     return samples
 
 
@@ -172,122 +171,40 @@ class FaceTrial:
     ok: bool
 
 
-def synthetic_base_faces(orientations: int, seed: int, noise_m: float = 0.001) -> list[FaceTrial]:
-    """Random orientations of each base-face type, as a whole shape and as seen from one side."""
+def synthetic_base_faces(
+    orientations: int, seed: int, noise_m: float = 0.001, step: Callable[[], None] = lambda: None
+) -> list[FaceTrial]:
+    """Random orientations of each base-face type, as a whole shape and as seen from one side;
+    ``step()`` after each orientation (``len(BASE_FACE_TYPES) * orientations`` in all)."""
     catalog = load_catalog().objects
     rng = np.random.default_rng(seed)
     trials = []
-    with console.status("base faces of random orientations"):
-        for obj_type in BASE_FACE_TYPES:
-            model = catalog[obj_type]
-            points, normals = model_surface(model, spacing_m=0.004)
-            height = default_height_m(model)
-            for _ in range(orientations):
-                rotation = Rotation.random(random_state=rng).as_matrix()
-                p, n = points @ rotation.T, normals @ rotation.T
-                seen = facing(n, rng.normal(size=3))
-                for name, cloud in ((SHAPE_VIEW, p), (ONE_VIEW, p[seen])):
-                    noisy = cloud + rng.normal(scale=noise_m, size=cloud.shape)
-                    found = estimate_base_face(noisy, default_height_m=height)
-                    trials.append(
-                        FaceTrial(
-                            object_type=obj_type, view=name, ok=base_face_ok(found, rotation, model)
-                        )
+    for obj_type in BASE_FACE_TYPES:
+        model = catalog[obj_type]
+        points, normals = model_surface(model, spacing_m=0.004)
+        height = default_height_m(model)
+        for _ in range(orientations):
+            rotation = Rotation.random(random_state=rng).as_matrix()
+            p, n = points @ rotation.T, normals @ rotation.T
+            seen = facing(n, rng.normal(size=3))
+            for name, cloud in ((SHAPE_VIEW, p), (ONE_VIEW, p[seen])):
+                noisy = cloud + rng.normal(scale=noise_m, size=cloud.shape)
+                found = estimate_base_face(noisy, default_height_m=height)
+                trials.append(
+                    FaceTrial(
+                        object_type=obj_type, view=name, ok=base_face_ok(found, rotation, model)
                     )
+                )
+            step()
     return trials
 
 
-def _pct(ok: int, n: int) -> str:
-    return f"{ok}/{n} = {100 * ok / n:.1f} %" if n else "-"
+def verifier_rate(samples: list[Sample]) -> float:
+    """The share of samples the verifier judged right (a missed object counts wrong)."""
+    return sum(s.correct for s in samples) / len(samples) if samples else 0.0
 
 
-def _verdict(value: float, target: float) -> str:
-    return "[bold green]PASS[/]" if value >= target else "[bold red]FAIL[/]"
-
-
-def verifier_table(samples: list[Sample]) -> tuple[Table, float]:
-    table = Table(
-        "object",
-        "default",
-        "non-default",
-        "missed",
-        "correct",
-        "base face (seen)",
-        title=f"geometric verifier on {len(samples)} rendered random postures (head camera)",
-        title_justify="left",
-    )
-    for obj_type in dict.fromkeys(s.object_type for s in samples):
-        rows = [s for s in samples if s.object_type == obj_type]
-        faces = [s.base_face_ok for s in rows if s.base_face_ok is not None]
-        table.add_row(
-            obj_type,
-            _pct(sum(s.correct for s in rows if s.truth), sum(s.truth for s in rows)),
-            _pct(sum(s.correct for s in rows if not s.truth), sum(not s.truth for s in rows)),
-            str(sum(s.p_default is None for s in rows)),
-            _pct(sum(s.correct for s in rows), len(rows)),
-            _pct(sum(faces), len(faces)),
-        )
-    ok = sum(s.correct for s in samples)
-    rate = ok / len(samples) if samples else 0.0
-    faces = [s.base_face_ok for s in samples if s.base_face_ok is not None]
-    table.add_row(
-        "[bold]all[/]",
-        "",
-        "",
-        str(sum(s.p_default is None for s in samples)),
-        f"[bold]{_pct(ok, len(samples))}[/] (target >= {TARGET_VERIFIER:.0%}: "
-        f"{_verdict(rate, TARGET_VERIFIER)})",
-        _pct(sum(faces), len(faces)),
-    )
-    return table, rate
-
-
-def base_face_table(trials: list[FaceTrial]) -> tuple[Table, float]:
-    views = list(dict.fromkeys(t.view for t in trials))
-    table = Table(
-        "object",
-        *views,
-        title=f"base face of random orientations (normal within {BASE_FACE_TOLERANCE_DEG:g} deg "
-        "of a true base; a can's or box's top counts)",
-        title_justify="left",
-    )
-    for obj_type in dict.fromkeys(t.object_type for t in trials):
-        cells = []
-        for v in views:
-            rows = [t for t in trials if t.object_type == obj_type and t.view == v]
-            cells.append(_pct(sum(t.ok for t in rows), len(rows)))
-        table.add_row(obj_type, *cells)
-    totals = []
-    for v in views:
-        rows = [t for t in trials if t.view == v]
-        cell = f"[bold]{_pct(sum(t.ok for t in rows), len(rows))}[/]"
-        if v == SHAPE_VIEW:
-            shape_rate = sum(t.ok for t in rows) / len(rows)
-            cell += f" (target >= {TARGET_BASE_FACE:.0%}: {_verdict(shape_rate, TARGET_BASE_FACE)})"
-        totals.append(cell)
-    table.add_row("[bold]all[/]", *totals)
-    return table, shape_rate
-
-
-def posture(
-    scenes: Annotated[int, typer.Option(min=1, help="Rendered scenes (5 objects each).")] = 24,
-    orientations: Annotated[
-        int, typer.Option(min=1, help="Random orientations per base-face object type.")
-    ] = 200,
-    seed: Annotated[int, typer.Option(help="Seed of the postures, spots and orientations.")] = 0,
-    width: Annotated[
-        int | None, typer.Option(help="Head camera width (default: the scene's).")
-    ] = None,
-) -> None:
-    """Geometric verifier over rendered random postures; base faces of random orientations.
-
-    Exits 1 when a target (verifier >= 96 %, base face of the 3D shape >= 98 %) is missed.
-    """
-    samples = rendered_samples(scenes, seed, width)
-    table, verifier_rate = verifier_table(samples)
-    console.print(table)
-    trials = synthetic_base_faces(orientations, seed)
-    table, face_rate = base_face_table(trials)
-    console.print(table)
-    if verifier_rate < TARGET_VERIFIER or face_rate < TARGET_BASE_FACE:
-        raise typer.Exit(1)
+def base_face_rate(trials: list[FaceTrial], view: str = SHAPE_VIEW) -> float:
+    """The share of ``view``'s trials whose chosen face is a base."""
+    rows = [t for t in trials if t.view == view]
+    return sum(t.ok for t in rows) / len(rows) if rows else 0.0

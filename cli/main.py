@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import typer
 
-from bench.kinematics import kinematics as bench_kinematics
-from bench.perception import bench_perception
-from bench.posture import posture as bench_posture
 from cli import (
     bench,
     bus,
@@ -58,9 +55,6 @@ app.add_typer(tray.app, name="tray", help="Tray sizes (layouts/trays.yaml).")
 app.add_typer(perceive.app, name="perceive", help="Run tidy-up perception on a rendered scene.")
 app.add_typer(experiment.app, name="experiment", help="Rerun the papers' experiments.")
 app.add_typer(run.app, name="run", help="Run a task end to end in the sim (scored).")
-bench.app.command("posture")(bench_posture)
-bench.app.command("perception")(bench_perception)
-bench.app.command("kinematics")(bench_kinematics)
 app.add_typer(bench.app, name="bench", help="Benchmarks that print figures.")
 app.command("status")(status.status)
 app.command("up")(up.up)

@@ -221,9 +221,9 @@ def test_threads_each_get_their_own_scratch_data() -> None:
 
 
 def test_the_kinematics_bench_prints_its_figures(capsys) -> None:
-    from bench.kinematics import kinematics
+    from cli.bench.kinematics import kinematics
 
-    jac_us, ik_us = kinematics(configurations=3, repeat=2, goals=2, seed=0)
-    assert 0 < jac_us < 1e5 and 0 < ik_us < 1e5
+    figures = kinematics(configurations=3, repeat=2, goals=2, seed=0)
+    assert 0 < figures.jacobian_us < 1e5 and 0 < figures.ik_iteration_us < 1e5
     out = capsys.readouterr().out
     assert "FK + Jacobian" in out and "IK iteration" in out and "390" in out

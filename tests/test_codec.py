@@ -275,3 +275,131 @@ def test_other_unknown_types_are_still_refused() -> None:
 
     with pytest.raises(NotImplementedError, match="complex"):
         codec.encode(ObjectsRequest(mm_per_px=complex(1, 1)))  # type: ignore[arg-type]
+
+
+# --- commands with numbers that must be finite ----------------------------------------------
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from services.arm.messages import MAX_PATH_POSES, PathGoal, PoseGoal  # noqa: E402
+
+ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True) | st.sampled_from(
+    [float("nan"), float("inf"), -float("inf"), 1e308, -0.0]
+)
+
+
+def _raw(tag: str, **fields) -> bytes:
+    """A payload as another process could send it: no checks on this side."""
+    return msgspec.msgpack.encode({"type": tag, **fields})
+
+
+def _numbers(msg) -> list[float]:
+    out = []
+    for name in msg.__struct_fields__:
+        v = getattr(msg, name)
+        if isinstance(v, NDArray):
+            out += np.asarray(v.numpy(), float).ravel().tolist()
+        elif isinstance(v, float):
+            out.append(v)
+        elif isinstance(v, list):
+            out += [x for x in np.ravel(np.asarray(v, dtype=object)) if isinstance(x, float)]
+    return out
+
+
+def _pose(values: list[float]) -> bytes:
+    t = np.eye(4)
+    t[:3, 3] = values[:3]
+    t[0, 0] = values[3]
+    return NDArray.of(t).data
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    kind=st.sampled_from(["JointTargets", "BaseGoal", "PoseGoal", "PathGoal"]),
+    values=st.lists(ANY_FLOAT, min_size=4, max_size=4),
+)
+def test_a_command_with_any_numbers_decodes_finite_or_not_at_all(kind, values) -> None:
+    a, b, c, d = values
+    payloads = {
+        "JointTargets": _raw(
+            "JointTargets", names=["x", "y"], positions=[a, b], duration_s=c, via=[[d, 0.0]]
+        ),
+        "BaseGoal": _raw("BaseGoal", x_m=a, y_m=b, yaw_rad=c, max_speed_m_s=d),
+        "PoseGoal": _raw(
+            "PoseGoal",
+            tcp_to_world={"dtype": "float64", "shape": [4, 4], "data": _pose(values)},
+            duration_s=1.0,
+            torso_m=d,
+        ),
+        "PathGoal": _raw(
+            "PathGoal",
+            tcp_to_world={"dtype": "float64", "shape": [1, 4, 4], "data": _pose(values)},
+            duration_s=abs(c) if 0 < abs(c) <= 60 else 1.0,
+        ),
+    }
+    types = {"JointTargets": JointTargets, "BaseGoal": BaseGoal, "PoseGoal": PoseGoal}
+    try:
+        msg = codec.decode(payloads[kind], types.get(kind, PathGoal))
+    except DecodeError:
+        return
+    assert all(np.isfinite(_numbers(msg))), msg
+
+
+@pytest.mark.parametrize(
+    ("payload", "type_", "problem"),
+    [
+        (_raw("BaseGoal", x_m=float("nan"), y_m=0.0, yaw_rad=0.0), BaseGoal, "finite"),
+        (_raw("BaseGoal", x_m=0.0, y_m=0.0, yaw_rad=float("inf")), BaseGoal, "finite"),
+        (
+            _raw("JointTargets", names=["wrist_flex_joint"], positions=[float("nan")]),
+            JointTargets,
+            "positions must be finite",
+        ),
+        (
+            _raw("JointTargets", names=["a"], positions=[0.0], duration_s=float("nan")),
+            JointTargets,
+            "duration_s must be finite",
+        ),
+        (
+            _raw("JointTargets", names=["a"], positions=[0.0], via=[[float("inf")]]),
+            JointTargets,
+            "via must be finite",
+        ),
+        (
+            _raw(
+                "PoseGoal",
+                tcp_to_world={
+                    "dtype": "float64",
+                    "shape": [4, 4],
+                    "data": NDArray.of(2 * np.eye(4)).data,
+                },
+            ),
+            PoseGoal,
+            "rigid",
+        ),
+        (
+            _raw(
+                "PathGoal",
+                tcp_to_world={
+                    "dtype": "float64",
+                    "shape": [MAX_PATH_POSES + 1, 4, 4],
+                    "data": np.repeat(np.eye(4)[None], MAX_PATH_POSES + 1, axis=0).tobytes(),
+                },
+            ),
+            PathGoal,
+            "at most",
+        ),
+    ],
+    ids=[
+        "base-nan-x",
+        "base-inf-yaw",
+        "joint-nan",
+        "duration-nan",
+        "via-inf",
+        "pose-scaled",
+        "path-long",
+    ],
+)
+def test_a_bad_command_is_refused_at_decode_with_the_reason(payload, type_, problem) -> None:
+    with pytest.raises(DecodeError, match=problem):
+        codec.decode(payload, type_)

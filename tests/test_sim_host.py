@@ -201,3 +201,54 @@ def test_truth_is_served_for_the_evaluator(host) -> None:
     assert box.name == "box" and box.kind == "container"
     assert box.center_xy_m == pytest.approx((1.5, 0.0))
     assert truth.objects == [] and truth.sim_time_s > 0
+
+
+def test_non_finite_commands_are_dropped_and_counted_and_the_host_stays_up(host) -> None:
+    """A NaN or an infinity in a joint target or a base goal crashed the sim host (SIGSEGV in
+    the physics engine's drives); now it is refused at decode, counted in the host's health,
+    and the next good command is carried out."""
+    import msgspec
+
+    from services.bus.messages import Health, HealthRequest
+
+    _, session = host
+
+    def errors() -> int:
+        return call(
+            session, keys.health("sim"), HealthRequest(), Health, timeout_s=30
+        ).decode_errors
+
+    before = errors()
+    nan, inf = float("nan"), float("inf")
+    bad = [
+        (
+            keys.joint_targets(),
+            {"type": "JointTargets", "names": ["wrist_flex_joint"], "positions": [nan]},
+        ),
+        (
+            keys.joint_targets(),
+            {
+                "type": "JointTargets",
+                "names": ["head_pan_joint"],
+                "positions": [0.1],
+                "duration_s": inf,
+            },
+        ),
+        (keys.base_goal(), {"type": "BaseGoal", "x_m": nan, "y_m": 0.0, "yaw_rad": 0.0}),
+        (keys.base_goal(), {"type": "BaseGoal", "x_m": inf, "y_m": 0.0, "yaw_rad": 0.0}),
+        (keys.base_goal(), {"type": "BaseGoal", "x_m": 0.0, "y_m": 0.0, "yaw_rad": nan}),
+    ]
+    for key, payload in bad:
+        session.put(key, msgspec.msgpack.encode(payload))
+    deadline = time.monotonic() + 20
+    while errors() < before + len(bad) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert errors() == before + len(bad)
+    clock = Latest(session, keys.SIM_CLOCK, Clock)
+    first = clock.wait().sim_time_s
+    session.put(
+        keys.joint_targets(),
+        _encode(JointTargets(names=["head_tilt_joint"], positions=[0.35], duration_s=0.3)),
+    )
+    assert _wait_for(session, "head_tilt_joint", 0.35, 0.02) == pytest.approx(0.35, abs=0.02)
+    assert clock.wait().sim_time_s > first

@@ -6,7 +6,7 @@ import enum
 
 import msgspec
 
-from services.bus.codec import Message, NDArray, register
+from services.bus.codec import Message, NDArray, check_finite, check_transforms, register
 from services.robots.description import EffectorKind
 
 
@@ -22,8 +22,15 @@ class PoseGoal(Message):
     def __post_init__(self) -> None:
         if self.tcp_to_world.shape != (4, 4) or self.tcp_to_world.dtype != "float64":
             raise ValueError("tcp_to_world must be float64 [4, 4]")
+        check_transforms("tcp_to_world", self.tcp_to_world.numpy())
         if not (0.0 < self.duration_s <= 30.0):
             raise ValueError(f"duration_s must be in (0, 30], got {self.duration_s}")
+        check_finite("torso_m", self.torso_m)
+
+
+# The longest path goal: 15 m of the 3 cm steps the motions use (the tidy-up's longest, the
+# push over a box's edge, is under 100 poses).
+MAX_PATH_POSES = 500
 
 
 @register
@@ -53,8 +60,12 @@ class PathGoal(Message):
             or self.tcp_to_world.dtype != "float64"
         ):
             raise ValueError(f"tcp_to_world must be float64 [K >= 1, 4, 4], got {list(shape)}")
+        if shape[0] > MAX_PATH_POSES:
+            raise ValueError(f"a path has at most {MAX_PATH_POSES} poses, got {shape[0]}")
+        check_transforms("tcp_to_world", self.tcp_to_world.numpy())
         if not (0.0 < self.duration_s <= 60.0):
             raise ValueError(f"duration_s must be in (0, 60], got {self.duration_s}")
+        check_finite("torso_m", self.torso_m)
 
 
 class EffectorAction(enum.Enum):

@@ -60,6 +60,31 @@ class Message(msgspec.Struct, tag=True, kw_only=True):
     """Base of every bus message. The tag is the class name."""
 
 
+# --- checks a message's __post_init__ makes (a failed one is a DecodeError on the bus) -----
+def check_finite(name: str, *values: float | None) -> None:
+    """Every given number is finite (None: not given). A NaN or an infinity in a command
+    reaches the physics engine's drives, which crash on it: it is refused at decode."""
+    for v in values:
+        if v is not None and not math.isfinite(v):
+            raise ValueError(f"{name} must be finite, got {v}")
+
+
+def check_transforms(name: str, transforms: np.ndarray, tol: float = 1e-6) -> None:
+    """``transforms`` [..., 4, 4] are rigid: finite, a rotation (orthonormal, det +1) and a
+    last row of 0 0 0 1."""
+    t = np.asarray(transforms, float).reshape(-1, 4, 4)
+    if not np.isfinite(t).all():
+        raise ValueError(f"{name} must be finite")
+    r = t[:, :3, :3]
+    eye = np.broadcast_to(np.eye(3), r.shape)
+    if (
+        not np.allclose(t[:, 3], [0.0, 0.0, 0.0, 1.0], atol=tol)
+        or not np.allclose(r @ r.transpose(0, 2, 1), eye, atol=tol)
+        or not np.allclose(np.linalg.det(r), 1.0, atol=tol)
+    ):
+        raise ValueError(f"{name} must be rigid transforms (a rotation and 0 0 0 1 below)")
+
+
 def _numpy_scalar(obj: Any) -> Any:
     """numpy scalars (``np.float64(0.1)`` from indexing an array) travel as Python numbers."""
     if isinstance(obj, np.generic):

@@ -12,7 +12,7 @@ import random
 
 import msgspec
 
-from services.bus.codec import Message, NDArray, register
+from services.bus.codec import Message, NDArray, check_finite, register
 
 
 class Header(msgspec.Struct, kw_only=True):
@@ -131,11 +131,14 @@ class JointTargets(Message):
     def __post_init__(self) -> None:
         if len(self.names) != len(self.positions):
             raise ValueError(f"{len(self.names)} names but {len(self.positions)} positions")
+        check_finite("duration_s", self.duration_s)
         if self.duration_s < 0:
             raise ValueError("duration_s must be >= 0")
+        check_finite("positions", *self.positions)
         for point in self.via:
             if len(point) != len(self.names):
                 raise ValueError(f"a via point has {len(point)} positions for {len(self.names)}")
+            check_finite("via", *point)
 
 
 @register
@@ -149,6 +152,7 @@ class BaseGoal(Message):
     command_id: int = 0  # nonzero: reported in JointState.done_ids once the goal is reached
 
     def __post_init__(self) -> None:
+        check_finite("x_m, y_m, yaw_rad", self.x_m, self.y_m, self.yaw_rad)
         if not (0 < self.max_speed_m_s <= 2.0):
             raise ValueError(f"max_speed_m_s must be in (0, 2], got {self.max_speed_m_s}")
 

@@ -18,7 +18,15 @@ import typer
 from rich.table import Table
 
 from cli.errors import config_errors
-from cli.prompts_common import CategoryArg, NumberArg, console, fail, pairs_table, prompt_folder
+from cli.prompts_common import (
+    CategoryArg,
+    NumberArg,
+    console,
+    fail,
+    folder_to_edit,
+    pairs_table,
+    prompt_folder,
+)
 
 # cli.experiment renders and scores the Fig. 9 set with these.
 from cli.prompts_images import (  # noqa: F401
@@ -56,7 +64,8 @@ def main(
     prompts_dir_opt: Annotated[
         Path | None,
         typer.Option(
-            "--prompts-dir", help="Prompt folder (default: $STOWBOT_PROMPTS, else prompts/)."
+            "--prompts-dir",
+            help="Prompt folder (default: $STOWBOT_PROMPTS, else ./prompts, else the shipped one).",
         ),
     ] = None,
 ) -> None:
@@ -118,7 +127,7 @@ def _edit(
             changed = change(prompts)
         except (PromptEditError, ValueError) as exc:
             raise fail(f"{category.value}: {exc}") from None
-        path = save_category(changed, directory)
+        path = save_category(changed, folder_to_edit(ctx))
     console.print(f"{what}; wrote {path} (previous version: {path.name}.bak)")
     console.print(pairs_table(changed, f"{category.value} prompt pairs"))
 

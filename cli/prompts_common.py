@@ -10,7 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from services.posture.prompts import Category, CategoryPrompts
+from services.posture.prompts import Category, CategoryPrompts, prompts_to_edit
 
 console = Console()
 
@@ -24,6 +24,18 @@ ImagesOpt = Annotated[Path, typer.Option("--images", help="Folder written by `pr
 def prompt_folder(ctx: typer.Context) -> Path:
     """The prompt folder the ``prompts`` callback resolved (``--prompts-dir`` or the default)."""
     return ctx.obj["prompts_dir"]
+
+
+def folder_to_edit(ctx: typer.Context) -> Path:
+    """Where an edit of the prompt folder in use is written: the shipped folder is not
+    edited from another folder; the current folder's ``prompts/`` is made from it first."""
+    directory, made = prompts_to_edit(prompt_folder(ctx))
+    if made:
+        console.print(
+            f"the shipped prompts are not edited: copied them to {directory} "
+            "(commands run in this folder read it)"
+        )
+    return directory
 
 
 def fail(message: str, code: int = 2) -> typer.Exit:

@@ -18,7 +18,15 @@ import typer
 from rich.table import Table
 
 from cli.errors import config_errors
-from cli.prompts_common import CategoryArg, ImagesOpt, console, fail, pairs_table, prompt_folder
+from cli.prompts_common import (
+    CategoryArg,
+    ImagesOpt,
+    console,
+    fail,
+    folder_to_edit,
+    pairs_table,
+    prompt_folder,
+)
 from services.common.yamlio import ConfigError
 from services.perception.pointcloud import Plane
 from services.posture.clip_verifier import ClipVerifier
@@ -400,7 +408,7 @@ def tune(ctx: typer.Context, category: CategoryArg, images: ImagesOpt) -> None:
             console.print(f"[bold red]rejected:[/] {exc}")
             continue
         with config_errors():
-            path = save_category(candidates, directory)
+            path = save_category(candidates, folder_to_edit(ctx))
         console.print(
             f"selected pair {candidates.selected}; wrote {path} (previous: {path.name}.bak)"
         )

@@ -24,6 +24,7 @@ from services.world.trays import (
     load_trays,
     save_trays,
     trays_path,
+    trays_to_edit,
 )
 
 app = typer.Typer(no_args_is_help=True)
@@ -44,7 +45,11 @@ def main(
     ctx: typer.Context,
     file: Annotated[
         Path | None,
-        typer.Option("--file", envvar=TRAYS_ENV, help="Trays file (default: layouts/trays.yaml)."),
+        typer.Option(
+            "--file",
+            envvar=TRAYS_ENV,
+            help="Trays file (default: ./layouts/trays.yaml, else the shipped one).",
+        ),
     ] = None,
 ) -> None:
     """List and edit tray sizes."""
@@ -62,11 +67,17 @@ def _scenes_using(name: str) -> list[str]:
 
 
 def _save(path: Path, trays: dict[str, TraySize], message: str) -> None:
+    target, made = trays_to_edit(path)
     try:
-        save_trays(trays, path)
+        save_trays(trays, target)
     except (ValueError, msgspec.ValidationError) as exc:
-        raise _reject(path, str(exc)) from None
+        raise _reject(target, str(exc)) from None
     console.print(message)
+    if made:
+        console.print(
+            f"the shipped trays are not edited: wrote {target}, a copy with this change "
+            "(commands run in this folder read it)"
+        )
 
 
 def _size(path: Path, name: str, **fields: object) -> TraySize:

@@ -280,3 +280,32 @@ def test_capture_renders_and_labels_five_postures(prompts_dir: Path, tmp_path: P
     result = invoke("prompts", "evaluate", "can", "--images", str(out))
     assert result.exit_code == 0, result.output
     assert "│ geometric │" in result.output and "5/5" in result.output
+
+
+def test_an_edit_outside_the_project_copies_the_shipped_prompts_here_first(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Without --prompts-dir or $STOWBOT_PROMPTS, an edit does not write the shipped prompts:
+    the folder is copied to ./prompts, the edit goes there, and commands run here read it."""
+    from services.posture.prompts import DEFAULT_PROMPTS_DIR
+
+    monkeypatch.delenv("STOWBOT_PROMPTS", raising=False)
+    monkeypatch.chdir(tmp_path)
+    shipped = category_path(Category.CAN, DEFAULT_PROMPTS_DIR).read_text()
+    result = invoke(
+        "prompts",
+        "add",
+        "can",
+        "--default",
+        "a can on its base",
+        "--non-default",
+        "a can on its side",
+    )
+    assert result.exit_code == 0, result.output
+    assert "the shipped prompts are not edited" in result.output
+    assert category_path(Category.CAN, DEFAULT_PROMPTS_DIR).read_text() == shipped
+    here = load_category(Category.CAN, tmp_path / "prompts")
+    assert here.pairs[-1].default == "a can on its base"
+    assert (tmp_path / "prompts" / "categories.yaml").is_file()  # the whole folder
+    shown = invoke("prompts", "show", "can")
+    assert "a can on its base" in shown.output

@@ -99,6 +99,28 @@ BROKEN = {
         "objects[0].type",
         "unknown object type 'teapot'",
     ),
+    "empty_value": (
+        """
+        name: broken
+        physics_hz:
+        """,
+        3,
+        "physics_hz",
+        "has no value (expected float)",
+    ),
+    "duplicate_key": (
+        """
+        name: broken
+        furniture:
+          - kind: table
+            name: t
+            size_m: [0.8, 0.6, 0.45]
+            name: u
+        """,
+        7,
+        "furniture[0].name",
+        "duplicate key",
+    ),
     "not_yaml": (
         """
         name: broken
@@ -128,3 +150,43 @@ def test_broken_scene_names_file_line_field(tmp_path, text, line, field, problem
 def test_unknown_scene_name_is_clear() -> None:
     with pytest.raises(ConfigError, match="no scene named 'nowhere'"):
         load_scene("nowhere")
+
+
+TRAYS_BROKEN = {
+    "empty_value_at_the_end": (
+        "trays:\n  small:\n    width_mm: 300\n    depth_mm:\n",
+        4,
+        "trays.small.depth_mm",
+        "has no value",
+    ),
+    "unknown_key_in_the_second_tray": (
+        "trays:\n  small: {width_mm: 300, depth_mm: 200}\n  big:\n    width_mm: 400\n"
+        "    colour: red\n    depth_mm: 300\n",
+        5,
+        "trays.big.colour",
+        "unknown field `colour`",
+    ),
+    "duplicate_key": (
+        "trays:\n  small:\n    width_mm: 300\n    width_mm: 200\n",
+        4,
+        "trays.small.width_mm",
+        "duplicate key",
+    ),
+}
+
+
+@pytest.mark.parametrize("text,line,field,problem", TRAYS_BROKEN.values(), ids=TRAYS_BROKEN.keys())
+def test_a_broken_trays_file_names_the_key_by_its_own_line_and_full_path(
+    tmp_path, text, line, field, problem
+) -> None:
+    """A mapping's entries (tray names) are found in the error, not left as msgspec's
+    ``[...]``: the line is the bad key's own, the field its full path."""
+    from services.world.trays import load_trays
+
+    path = tmp_path / "trays.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_trays(path)
+    err = info.value
+    assert (err.path, err.line, err.field) == (path, line, field), str(err)
+    assert problem in err.problem and str(path) in str(err)

@@ -115,3 +115,29 @@ def test_trays_file_from_environment(trays_file: Path, monkeypatch: pytest.Monke
     assert result.exit_code == 0, result.output
     assert "tray_50x40" in load_trays()  # the default path follows the variable too
     assert "tray_50x40" not in load_trays(TRAYS_PATH)
+
+
+def test_an_edit_outside_the_project_goes_to_this_folder_not_the_shipped_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Without --file or $STOWBOT_TRAYS, an edit lands where the operator is: a copy of the
+    shipped trays in ./layouts/trays.yaml, which commands run there then read; the shipped
+    file is not written."""
+    monkeypatch.delenv("STOWBOT_TRAYS", raising=False)
+    monkeypatch.chdir(tmp_path)
+    shipped = TRAYS_PATH.read_bytes()
+    result = runner.invoke(
+        app, ["tray", "add", "tray_50x40", "--width-mm", "500", "--depth-mm", "400"]
+    )
+    assert result.exit_code == 0, result.output
+    local = tmp_path / "layouts" / "trays.yaml"
+    assert "the shipped trays are not edited" in result.output and local.name in result.output
+    assert TRAYS_PATH.read_bytes() == shipped
+    here = load_trays()
+    assert here["tray_50x40"] == TraySize(width_mm=500, depth_mm=400)
+    assert set(load_trays(TRAYS_PATH)) < set(here)  # the shipped ones, and the new one
+    listed = runner.invoke(app, ["tray", "list"])
+    assert "tray_50x40" in listed.output and "shipped" not in listed.output
+    again = runner.invoke(app, ["tray", "edit", "tray_50x40", "--depth-mm", "350"])
+    assert again.exit_code == 0 and "not edited" not in again.output  # (the copy is in use)
+    assert load_trays()["tray_50x40"].depth_mm == 350

@@ -39,43 +39,52 @@ class ConfigError(ValueError):
         super().__init__(f"{where}:{what} {problem}")
 
 
-def _plain(node: yaml.Node, lines: dict[tuple, int], path: tuple) -> Any:
-    lines[path] = node.start_mark.line + 1
+# The C parser where PyYAML has it (libyaml): the scene and layout files parse in ~6 ms with
+# it; walking the tree and re-serialising each scalar to load it took ~150 ms.
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def _index(node: yaml.Node, path: tuple, lines: dict[tuple, int], name: str) -> None:
+    """The line of every key (its own line) and list item under ``node`` by path; a key
+    given twice in one mapping is an error that names it by its full path."""
     if isinstance(node, yaml.MappingNode):
-        out: dict[Any, Any] = {}
+        seen: set[str] = set()
         for key_node, value_node in node.value:
-            key = yaml.safe_load(yaml.serialize(key_node))
-            if key in out:
-                raise ConfigError(
-                    key_node.start_mark.name,
-                    key_node.start_mark.line + 1,
-                    str(key),
-                    "duplicate key",
-                )
-            out[key] = _plain(value_node, lines, (*path, key))
-        return out
-    if isinstance(node, yaml.SequenceNode):
-        return [_plain(n, lines, (*path, i)) for i, n in enumerate(node.value)]
-    return yaml.safe_load(yaml.serialize(node))
+            key = key_node.value if isinstance(key_node, yaml.ScalarNode) else str(key_node)
+            line = key_node.start_mark.line + 1
+            if key in seen:
+                raise ConfigError(name, line, _dotted((*path, key)), "duplicate key")
+            seen.add(key)
+            lines[(*path, key)] = line
+            _index(value_node, (*path, key), lines, name)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            lines[(*path, i)] = item.start_mark.line + 1
+            _index(item, (*path, i), lines, name)
 
 
 def parse_with_lines(text: str, name: str) -> tuple[Any, dict[tuple, int]]:
     """Parse YAML text; return plain data and a map from key path to line number."""
+    loader = _LOADER(text)
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        node = loader.get_single_node()
+        if node is None:
+            return None, {}
+        lines: dict[tuple, int] = {(): node.start_mark.line + 1}
+        _index(node, (), lines, name)
+        return loader.construct_document(node), lines
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark else None
         raise ConfigError(
             name, line, None, f"not valid YAML: {getattr(exc, 'problem', exc)}"
         ) from exc
-    lines: dict[tuple, int] = {}
-    if node is None:
-        return None, lines
-    return _plain(node, lines, ()), lines
+    finally:
+        loader.dispose()
 
 
 _PATH_TOKEN = re.compile(r"\.([A-Za-z_][\w\-]*)|\[(\d+)\]|\[\"?([^\]\"]+)\"?\]")
+ELIDED = "..."  # msgspec's stand-in for a mapping's key in an error path
 
 
 def _split_msgspec_path(path: str) -> tuple:
@@ -103,6 +112,36 @@ def _dotted(path: tuple) -> str:
     return s
 
 
+def _elided_keys(data: Any, type_: type, path: tuple) -> tuple:
+    """msgspec writes a mapping's key as ``[...]`` in its error paths; find which key of
+    each such mapping the error is in by converting with that mapping cut to one entry."""
+    if ELIDED not in path:
+        return path
+    i = path.index(ELIDED)
+    holder: Any = data
+    for p in path[:i]:
+        holder = holder[p]
+    if not isinstance(holder, dict):
+        return path[:i]
+    for key in holder:
+        trial = _with_only(data, path[:i], key)
+        try:
+            msgspec.convert(trial, type_, strict=False)
+        except msgspec.ValidationError:
+            return _elided_keys(data, type_, (*path[:i], key, *path[i + 1 :]))
+    return path[:i]
+
+
+def _with_only(data: Any, path: tuple, key: Any) -> Any:
+    """A copy of ``data`` whose mapping at ``path`` holds only ``key``."""
+    if not path:
+        return {key: data[key]}
+    head, rest = path[0], path[1:]
+    copy = dict(data) if isinstance(data, dict) else list(data)
+    copy[head] = _with_only(data[head], rest, key)
+    return copy
+
+
 def convert_typed(data: Any, type_: type[T], name: str, lines: dict[tuple, int]) -> T:
     """msgspec.convert with errors located in the file: msgspec's own path, extended by the
     path of a :class:`FieldProblem` raised in a Struct's ``__post_init__``."""
@@ -114,11 +153,14 @@ def convert_typed(data: Any, type_: type[T], name: str, lines: dict[tuple, int])
         path: tuple = ()
         problem = msg
         if m:
-            path = _split_msgspec_path(m.group(2) or m.group(1))
+            path = _elided_keys(data, type_, _split_msgspec_path(m.group(2) or m.group(1)))
             problem = msg[: m.start()] + (" (a key)" if m.group(2) else "")
             unknown = re.match(r"Object contains unknown field `([^`]+)`", problem)
             if unknown:
                 path = (*path, unknown.group(1))
+            empty = re.match(r"Expected `([^`]+)`, got `null`", problem)
+            if empty:
+                problem = f"has no value (expected {empty.group(1)})"
         if isinstance(exc.__cause__, FieldProblem):
             path = (*path, *exc.__cause__.path)
             problem = str(exc.__cause__)

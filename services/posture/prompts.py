@@ -14,12 +14,12 @@ The folder is ``$STOWBOT_PROMPTS`` when set, else the repository's ``prompts/``.
 from __future__ import annotations
 
 import enum
-import os
 from pathlib import Path
 
 import msgspec
 import yaml
 
+from services.common.operator_files import for_editing, in_use
 from services.common.yamlio import (
     ConfigError,
     FieldProblem,
@@ -106,11 +106,17 @@ class PromptEditError(ValueError):
 
 # --- where the files are ------------------------------------------------------------------
 def prompts_dir(override: Path | None = None) -> Path:
-    """``override``, else ``$STOWBOT_PROMPTS``, else the repository's ``prompts/``."""
+    """``override``, else ``$STOWBOT_PROMPTS``, else the current folder's ``prompts/``, else
+    the shipped one (:mod:`services.common.operator_files`)."""
     if override is not None:
         return override
-    env = os.environ.get(PROMPTS_ENV)
-    return Path(env) if env else DEFAULT_PROMPTS_DIR
+    return in_use(PROMPTS_ENV, "prompts", DEFAULT_PROMPTS_DIR)
+
+
+def prompts_to_edit(directory: Path) -> tuple[Path, bool]:
+    """Where an edit of the prompt folder ``directory`` is written (the current folder's
+    copy of the shipped one, made first when needed: True)."""
+    return for_editing(directory, "prompts", DEFAULT_PROMPTS_DIR)
 
 
 def category_path(category: Category, directory: Path) -> Path:

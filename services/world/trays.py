@@ -1,24 +1,27 @@
 """Tray sizes (``layouts/trays.yaml``): read by the sim host, perception and packing.
 
-The file in use is ``layouts/trays.yaml``, or the one the ``STOWBOT_TRAYS`` environment
-variable names. :func:`save_trays` validates every entry, checks that the text it is about to
-write reads back to the same trays, and only then replaces the file atomically.
+The file in use is the one the ``STOWBOT_TRAYS`` environment variable names, else the
+current folder's ``layouts/trays.yaml`` when it has one, else the shipped one
+(:mod:`services.common.operator_files`). :func:`save_trays` validates every entry, checks
+that the text it is about to write reads back to the same trays, and only then replaces the
+file atomically.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import re
 from pathlib import Path
 
 import msgspec
 
+from services.common.operator_files import for_editing, in_use
 from services.common.yamlio import atomic_write_text, convert_typed, load_typed, parse_with_lines
 from services.world.spec import FurnitureKind, Scene
 
 TRAYS_PATH = Path(__file__).resolve().parents[2] / "layouts" / "trays.yaml"
 TRAYS_ENV = "STOWBOT_TRAYS"
+TRAYS_RELATIVE = "layouts/trays.yaml"  # in an operator's project folder
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 HEADER = "# Tray sizes (inner usable area). Edit with `stowbot tray add|edit|remove`.\n"
 
@@ -50,9 +53,15 @@ class TrayFile(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
 
 
 def trays_path() -> Path:
-    """The trays file in use: ``$STOWBOT_TRAYS`` if set, else ``layouts/trays.yaml``."""
-    env = os.environ.get(TRAYS_ENV)
-    return Path(env) if env else TRAYS_PATH
+    """The trays file in use: ``$STOWBOT_TRAYS``, else ``./layouts/trays.yaml``, else the
+    shipped one."""
+    return in_use(TRAYS_ENV, TRAYS_RELATIVE, TRAYS_PATH)
+
+
+def trays_to_edit(path: Path) -> tuple[Path, bool]:
+    """Where an edit of the trays file ``path`` is written (the current folder's copy of the
+    shipped one, made first when needed: True)."""
+    return for_editing(path, TRAYS_RELATIVE, TRAYS_PATH)
 
 
 def load_trays(path: Path | None = None) -> dict[str, TraySize]:

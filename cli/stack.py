@@ -1,5 +1,6 @@
 """The processes of a stack: a Zenoh router, the sim host and the services a task needs, each
-a ``python -m services.<name>`` child with its own log; started in order, stopped newest first."""
+a ``python -m services.<name>`` child with its own log; started in order, stopped newest first,
+and restarted with a backoff when one crashes (:class:`Supervisor`)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,8 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import zenoh
@@ -23,9 +25,11 @@ class Proc:
     log_path: Path
     popen: subprocess.Popen | None = None
 
-    def start(self) -> None:
+    def start(self, *, append: bool = False) -> None:
+        """Start the process, its output to its log (``append``: after what a crashed run of
+        it wrote there)."""
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
-        log = self.log_path.open("wb")
+        log = self.log_path.open("ab" if append else "wb")
         self.popen = subprocess.Popen(
             self.argv,
             stdout=log,
@@ -48,6 +52,65 @@ class Proc:
             return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
         except OSError:
             return ""
+
+
+@dataclass(kw_only=True, frozen=True)
+class Backoff:
+    """Restarts of a crashed process: after ``first_s``, doubling up to ``max_s``; one that
+    crashed ``limit`` times within ``window_s`` is given up."""
+
+    first_s: float = 1.0
+    max_s: float = 30.0
+    limit: int = 5
+    window_s: float = 300.0
+
+
+@dataclass(kw_only=True)
+class Supervisor:
+    """Watches a stack's processes; each one that exits is started again after its backoff,
+    and each crash and restart is said (with the last lines of its log)."""
+
+    procs: list[Proc]
+    backoff: Backoff = field(default_factory=Backoff)
+    say: Callable[[str, str], None] = lambda message, log_tail: None
+    clock: Callable[[], float] = time.monotonic
+    given_up: list[str] = field(default_factory=list)
+    _crashes: dict[str, list[float]] = field(default_factory=dict)
+    _due: dict[str, float] = field(default_factory=dict)
+
+    def poll(self) -> None:
+        now = self.clock()
+        for p in self.procs:
+            if p.name in self.given_up:
+                continue
+            if p.name in self._due:
+                if now >= self._due[p.name]:
+                    del self._due[p.name]
+                    p.start(append=True)
+                    self.say(f"{p.name} restarted", "")
+                continue
+            if p.returncode is None:
+                continue
+            crashes = [t for t in self._crashes.get(p.name, []) if now - t < self.backoff.window_s]
+            crashes.append(now)
+            self._crashes[p.name] = crashes
+            code = p.returncode
+            if len(crashes) > self.backoff.limit:
+                self.given_up.append(p.name)
+                self.say(
+                    f"{p.name} exited with code {code}, {len(crashes)} times in "
+                    f"{self.backoff.window_s:g} s: given up",
+                    p.tail(),
+                )
+                continue
+            wait = min(self.backoff.max_s, self.backoff.first_s * 2 ** (len(crashes) - 1))
+            self._due[p.name] = now + wait
+            self.say(
+                f"{p.name} exited with code {code}; restarting in {wait:g} s "
+                f"(crash {len(crashes)} of at most {self.backoff.limit} in "
+                f"{self.backoff.window_s:g} s)",
+                p.tail(),
+            )
 
 
 def _python_module(module: str, *args: str) -> list[str]:

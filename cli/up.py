@@ -1,8 +1,11 @@
 """`stowbot up`: a Zenoh router, the sim host and a task's services as separate processes, with a
 live status table.
 
+A process that exits is started again after a backoff (1 s, doubling to 30 s), and says so;
+one that crashed more than 5 times in 5 minutes is given up and `up` stops with exit code 1.
 Ctrl-C (or SIGTERM) stops them all: SIGINT to each, newest first, then SIGKILL for any still
-running after a grace period. Each process logs to ``<log-dir>/<name>.log``.
+running after a grace period. Each process logs to ``<log-dir>/<name>.log`` (a restart
+appends to it).
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from rich.live import Live
 from rich.table import Table
 
 from cli.errors import config_errors
-from cli.stack import Proc, processes, stop_all, wait_for_router
+from cli.stack import Proc, Supervisor, processes, stop_all, wait_for_router
 from cli.status import alive_services, health_table
 from services.bus.config import DEFAULT_ENDPOINT, check_endpoint
 from services.task import registry
@@ -82,17 +85,19 @@ def up(
         for p in procs[1:]:
             p.start()
         t0 = time.monotonic()
+
+        def say(message: str, log_tail: str) -> None:
+            live.console.print(f"[yellow]{message}[/]" + ("; last log lines:" if log_tail else ""))
+            if log_tail:
+                live.console.print(log_tail, markup=False, highlight=False)
+
         with Live(_view(procs, session, listen), console=console, refresh_per_second=2) as live:
+            supervisor = Supervisor(procs=procs, say=say)
             while not stop["now"]:
                 time.sleep(1.0)
+                supervisor.poll()
                 live.update(_view(procs, session, listen))
-                dead = [p for p in procs if p.returncode is not None]
-                if dead:
-                    for p in dead:
-                        console.print(
-                            f"[red]{p.name} exited with code {p.returncode}[/]; last log lines:"
-                        )
-                        console.print(p.tail(), markup=False, highlight=False)
+                if supervisor.given_up:
                     code = 1
                     break
                 if duration_s and time.monotonic() - t0 >= duration_s:

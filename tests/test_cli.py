@@ -7,6 +7,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import cv2
 import pytest
@@ -130,6 +131,74 @@ def test_up_runs_processes_that_status_sees(tmp_path) -> None:
     assert up.returncode == 0, out
     for name in PROCESSES:
         assert f"{name}: exit code 0" in out
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_up_restarts_a_killed_service_and_says_so(tmp_path) -> None:
+    """kill -9 of a service under `stowbot up`: it is started again (a new pid, alive on
+    the bus), `up` says so, and Ctrl-C still stops everything cleanly."""
+    import signal
+
+    endpoint = free_tcp_endpoint()
+    env = {**os.environ, "COLUMNS": "200"}
+    up = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "cli",
+            "up",
+            "--listen",
+            endpoint,
+            "--log-dir",
+            str(tmp_path),
+            "--duration-s",
+            "90",
+            "--realtime-factor",
+            "0",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+    )
+
+    def packing_pid() -> int | None:
+        want = ["-m", "services.packing", "--connect", endpoint]
+        for proc in Path("/proc").iterdir():
+            try:
+                argv = (proc / "cmdline").read_bytes().decode().split("\0")
+            except (OSError, ValueError):
+                continue
+            if argv[1:5] == want:
+                return int(proc.name)
+        return None
+
+    def alive() -> str:
+        return _stowbot("status", "--connect", endpoint, "--timeout-s", "3", env=env).stdout
+
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not ("packing" in alive() and packing_pid()):
+            time.sleep(1.0)
+        first = packing_pid()
+        assert first is not None, "packing never came up"
+        os.kill(first, signal.SIGKILL)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and packing_pid() in (None, first):
+            time.sleep(0.5)
+        second = packing_pid()
+        assert second not in (None, first), "packing was not started again"
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and str(second) not in alive():
+            time.sleep(1.0)
+        assert str(second) in alive()  # the new process, on the bus
+    finally:
+        up.send_signal(2)  # Ctrl-C
+        out, _ = up.communicate(timeout=90)
+    assert "packing exited with code -9; restarting in 1 s" in out, out
+    assert "packing restarted" in out and up.returncode == 0, out
+    assert "packing: exit code 0" in out
 
 
 @pytest.mark.render

@@ -252,3 +252,59 @@ def test_non_finite_commands_are_dropped_and_counted_and_the_host_stays_up(host)
     )
     assert _wait_for(session, "head_tilt_joint", 0.35, 0.02) == pytest.approx(0.35, abs=0.02)
     assert clock.wait().sim_time_s > first
+
+
+def test_a_joint_target_far_beyond_its_range_and_a_base_goal_outside_the_scene_are_refused(
+    host,
+) -> None:
+    """Refused with the reason in the joint state (for the command's id) and in the host's
+    health; nothing moves. A target a little past a limit is still clamped to it."""
+    from services.bus.messages import Health, HealthRequest
+
+    _, session = host
+    states = Latest(session, keys.joint_state(), JointState)
+    before = states.wait()
+    tilt0 = before.positions[before.names.index("head_tilt_joint")]
+    x0 = before.positions[before.names.index("root_x_axis_joint")]
+    bad = [
+        JointTargets(names=["head_tilt_joint"], positions=[40.0], duration_s=0.2, command_id=901),
+        JointTargets(names=["no_such_joint"], positions=[0.0], command_id=902),
+        BaseGoal(x_m=1000.0, y_m=0.0, yaw_rad=0.0, command_id=903),
+    ]
+    for msg in bad:
+        key = keys.base_goal() if isinstance(msg, BaseGoal) else keys.joint_targets()
+        session.put(key, _encode(msg))
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and not {901, 902, 903} <= set(states.msgs[-1].refused):
+        time.sleep(0.1)
+    refused = states.msgs[-1].refused
+    assert "head_tilt_joint target is" in refused[901] and "beyond its range" in refused[901]
+    assert "no_such_joint" in refused[902]
+    assert "outside the scene" in refused[903]
+    now = states.msgs[-1]
+    assert now.positions[now.names.index("head_tilt_joint")] == pytest.approx(tilt0, abs=0.02)
+    assert now.positions[now.names.index("root_x_axis_joint")] == pytest.approx(x0, abs=0.01)
+    assert not {901, 902, 903} & set(now.done_ids)
+    health = call(session, keys.health("sim"), HealthRequest(), Health, timeout_s=30)
+    assert int(health.info["refused"]) >= 3
+    hi = 1.45  # Fetch's head tilt upper limit: 0.05 past it is clamped, not refused
+    session.put(
+        keys.joint_targets(),
+        _encode(JointTargets(names=["head_tilt_joint"], positions=[hi + 0.05], duration_s=0.3)),
+    )
+    assert _wait_for(session, "head_tilt_joint", hi, 0.03) == pytest.approx(hi, abs=0.03)
+
+
+def test_the_robot_client_fails_at_once_with_the_reason_of_a_refusal(host) -> None:
+    from services.skills.client import RobotClient
+    from services.task.errors import StepFailed
+
+    _, session = host
+    client = RobotClient(session)
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(StepFailed, match="refused: base goal .* outside the scene"):
+            client.drive(500.0, 0.0, 0.0, timeout_s=60.0)
+        assert time.monotonic() - t0 < 5.0  # not the 60 s timeout
+    finally:
+        client.close()

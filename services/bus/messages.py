@@ -73,6 +73,10 @@ class JointState(Message):
     # finished executing (trajectory ended, base goal reached, or replaced by a newer command):
     # a waiter knows its command was applied and is over, whatever the bus latency was.
     done_ids: list[int] = []
+    # The most recent commands the sim host refused, by id, with the reason (a joint target
+    # far beyond its range, an unknown joint, a base goal outside the scene): nothing moved,
+    # and a waiter fails at once with the reason instead of waiting for its timeout.
+    refused: dict[int, str] = {}
 
 
 @register

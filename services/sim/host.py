@@ -15,6 +15,7 @@ import logging
 import queue
 import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,6 +82,10 @@ class SimHost(Service):
         self.cameras: list[CameraService] = []
         self.lidars: list[LidarService] = []
         self._inbox: queue.SimpleQueue = queue.SimpleQueue()
+        # The latest refused commands (id -> reason), published in JointState.refused.
+        self._refused: OrderedDict[int, str] = OrderedDict()
+        self._refused_count = 0
+        self._bounds = self.scene_spec.drivable_bounds_m()
         self._control: QueuedServer | None = None
         self._truth: QueuedServer | None = None
         self._paused = config.start_paused
@@ -133,6 +138,7 @@ class SimHost(Service):
             "sim_time_s": round(self._sim_time_s, 3),
             "paused": self._paused,
             "rtf": round(self._rtf, 2),
+            "refused": self._refused_count,
         }
 
     def status(self) -> SimStatus:
@@ -219,9 +225,25 @@ class SimHost(Service):
                     via=msg.via,
                 )
             else:
+                x0, y0, x1, y1 = self._bounds
+                if not (x0 <= msg.x_m <= x1 and y0 <= msg.y_m <= y1):
+                    raise ValueError(
+                        f"base goal ({msg.x_m:.3g}, {msg.y_m:.3g}) m is outside the scene "
+                        f"(x {x0:.1f}..{x1:.1f}, y {y0:.1f}..{y1:.1f} m)"
+                    )
                 robot.drive_base(msg.x_m, msg.y_m, msg.yaw_rad, msg.max_speed_m_s, msg.command_id)
-        except KeyError as exc:
-            log.warning("dropped %s: %s", type(msg).__name__, exc)
+        except (KeyError, ValueError) as exc:
+            self._refuse(msg, exc.args[0] if exc.args else str(exc))
+
+    def _refuse(self, msg: JointTargets | BaseGoal, reason: str) -> None:
+        """Nothing moves; the reason is logged, counted and, for a command with an id, said
+        in the joint state (its waiter fails at once)."""
+        self._refused_count += 1
+        log.warning("refused %s %s: %s", type(msg).__name__, msg.command_id or "", reason)
+        if msg.command_id:
+            self._refused[msg.command_id] = reason
+            while len(self._refused) > 32:
+                self._refused.popitem(last=False)
 
     # --- the loop --------------------------------------------------------------------------
     def _advance(self, steps: int) -> None:
@@ -260,6 +282,7 @@ class SimHost(Service):
                     positions=robot.qpos().tolist(),
                     velocities=robot.qvel().tolist(),
                     done_ids=list(robot.done_ids),
+                    refused=dict(self._refused),
                 ),
             )
 

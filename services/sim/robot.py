@@ -24,6 +24,9 @@ from services.robots.description import ParallelGripper, RobotDescription
 # moved by its planar joints, so its wheels and body must not rub on the floor (as in
 # mani-skill's Fetch); the floor gets the same bit in world.py.
 FLOOR_IGNORE_BIT = 30
+# A joint target beyond its joint's range by more than this (rad, or m for a sliding joint) is
+# refused, not clamped: it is no near-limit target a solver rounded, it is garbage.
+REFUSE_BEYOND_LIMIT = 0.1
 
 
 def ignore_floor_contacts(body: sapien.physx.PhysxRigidBaseComponent) -> None:
@@ -127,7 +130,13 @@ class Robot:
         idx = np.array([self.index(n) for n in names], dtype=int)
         limits = np.array([self.articulation.get_active_joints()[i].get_limits()[0] for i in idx])
         path = np.array([*(via or []), positions], float).reshape(-1, len(idx))
-        path = np.clip(path, limits[:, 0], limits[:, 1])
+        beyond = np.maximum(limits[:, 0] - path, path - limits[:, 1]).max(axis=0)
+        for k in np.flatnonzero(beyond > REFUSE_BEYOND_LIMIT):
+            lo, hi = limits[k]
+            raise ValueError(
+                f"{names[k]} target is {beyond[k]:.3g} beyond its range [{lo:.3g}, {hi:.3g}]"
+            )
+        path = np.clip(path, limits[:, 0], limits[:, 1])  # (IK and head aiming land on limits)
         kept = []
         for t in self.trajectories:
             if set(t.indices) & set(idx):

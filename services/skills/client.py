@@ -117,12 +117,18 @@ class RobotClient:
 
     def _wait_done(self, command_id: int, timeout_s: float, what: str) -> None:
         deadline = time.monotonic() + timeout_s
+
+        def over() -> bool:
+            s = self._state
+            return s is not None and (command_id in s.done_ids or command_id in s.refused)
+
         while True:
             self._check_abort()
             with self._cv:
-                if self._cv.wait_for(
-                    lambda: self._state is not None and command_id in self._state.done_ids, 0.2
-                ):
+                if self._cv.wait_for(over, 0.2):
+                    assert self._state is not None
+                    if command_id in self._state.refused:
+                        raise StepFailed(f"{what} refused: {self._state.refused[command_id]}")
                     return
             if time.monotonic() > deadline:
                 raise StepFailed(f"{what} did not finish within {timeout_s:g} s")

@@ -256,6 +256,22 @@ class Scene(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     non_default_count: int = 0  # how many randomly-postured objects are non-default
     objects: list[ObjectPlacement] = []
 
+    def drivable_bounds_m(self, margin_m: float = 2.0) -> tuple[float, float, float, float]:
+        """(x_min, y_min, x_max, y_max) the base may be sent to: the box around the robot's
+        start, the search area and the furniture standing on the floor, ``margin_m`` wider."""
+        base = self.robot.base
+        xs, ys = [base.x_m], [base.y_m]
+        if self.search_area is not None:
+            (cx, cy), (sx, sy) = self.search_area.center_m, self.search_area.size_m
+            xs += [cx - sx / 2, cx + sx / 2]
+            ys += [cy - sy / 2, cy + sy / 2]
+        for f in self.furniture:
+            if f.support is None:
+                r = 0.5 * math.hypot(*f.size_m[:2]) if f.size_m else 0.0
+                xs += [f.pose.x_m - r, f.pose.x_m + r]
+                ys += [f.pose.y_m - r, f.pose.y_m + r]
+        return min(xs) - margin_m, min(ys) - margin_m, max(xs) + margin_m, max(ys) + margin_m
+
     def __post_init__(self) -> None:
         _within("physics_hz", self.physics_hz, 240.0, 5000.0)
         names = [f.name for f in self.furniture]

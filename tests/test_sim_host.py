@@ -308,3 +308,70 @@ def test_the_robot_client_fails_at_once_with_the_reason_of_a_refusal(host) -> No
         assert time.monotonic() - t0 < 5.0  # not the 60 s timeout
     finally:
         client.close()
+
+
+def test_random_and_extreme_commands_leave_the_host_up(host) -> None:
+    """Joint targets and base goals with any numbers (NaN, infinities, huge, tiny), any joint
+    names, any durations and speeds, as raw payloads no sender checked: the host stays up
+    and answers its health after each batch."""
+    import msgspec
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from services.bus.messages import Health, HealthRequest
+
+    _, session = host
+    js = Latest(session, keys.joint_state(), JointState).wait()
+    numbers = st.floats(allow_nan=True, allow_infinity=True, width=64)
+    joint = st.sampled_from([*js.names, "", "no_such_joint"])
+    command = st.one_of(
+        st.builds(
+            lambda names, values, d, via: (
+                keys.joint_targets(),
+                {
+                    "type": "JointTargets",
+                    "names": names,
+                    "positions": values[: len(names)],
+                    "duration_s": d,
+                    "via": via,
+                    "command_id": 7,
+                },
+            ),
+            st.lists(joint, min_size=1, max_size=3),
+            st.lists(numbers, min_size=3, max_size=3),
+            numbers,
+            st.lists(st.lists(numbers, min_size=1, max_size=3), max_size=2),
+        ),
+        st.builds(
+            lambda x, y, yaw, v: (
+                keys.base_goal(),
+                {"type": "BaseGoal", "x_m": x, "y_m": y, "yaw_rad": yaw, "max_speed_m_s": v},
+            ),
+            numbers,
+            numbers,
+            numbers,
+            numbers,
+        ),
+    )
+
+    @settings(max_examples=40, deadline=None, database=None)
+    @given(batch=st.lists(command, min_size=1, max_size=5))
+    def send(batch) -> None:
+        for key, payload in batch:
+            session.put(key, msgspec.msgpack.encode(payload))
+        time.sleep(0.05)
+        call(session, keys.health("sim"), HealthRequest(), Health, timeout_s=30)
+
+    send()
+    clock = Latest(session, keys.SIM_CLOCK, Clock)
+    first = clock.wait().sim_time_s
+    deadline = time.monotonic() + 20
+    while clock.msgs[-1].sim_time_s <= first and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert clock.msgs[-1].sim_time_s > first  # still stepping
+    # Park the base and head where the other tests expect them (random goals inside the
+    # scene were carried out).
+    session.put(
+        keys.base_goal(), _encode(BaseGoal(x_m=0.0, y_m=0.0, yaw_rad=0.0, max_speed_m_s=2.0))
+    )
+    _wait_for(session, "root_x_axis_joint", 0.0, 0.01)

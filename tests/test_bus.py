@@ -35,6 +35,7 @@ from services.bus.config import (
     ListenOption,
     Mode,
     ModeOption,
+    check_endpoint,
     default_connect,
     from_cli,
     open_session,
@@ -180,8 +181,8 @@ def test_client_with_connect_timeout_waits_for_a_late_router(unused_endpoint: st
         ([], BusConfig(mode="client", connect=[DEFAULT_ENDPOINT])),
         (["--mode", "router"], BusConfig(mode="router")),
         (
-            ["--mode", "peer", "--connect", "tcp/10.0.0.2:7447", "--listen", "tcp/0.0.0.0:0"],
-            BusConfig(connect=["tcp/10.0.0.2:7447"], listen=["tcp/0.0.0.0:0"]),
+            ["--mode", "peer", "--connect", "tcp/10.0.0.2:7447", "--listen", "tcp/127.0.0.2:0"],
+            BusConfig(connect=["tcp/10.0.0.2:7447"], listen=["tcp/127.0.0.2:0"]),
         ),
     ],
     ids=["defaults", "router", "peer-connect-listen"],
@@ -706,3 +707,28 @@ def test_bus_echo_gives_up_after_timeout(router_endpoint: str) -> None:
     )
     assert result.exit_code == 1
     assert "received 0 of 1" in result.output
+
+
+@pytest.mark.parametrize(
+    "endpoint, ok",
+    [
+        ("tcp/127.0.0.1:7447", True),
+        ("tcp/127.3.2.1:0", True),
+        ("tcp/[::1]:7447", True),
+        ("tcp/localhost:7447", True),
+        ("tcp/0.0.0.0:7447", False),
+        ("tcp/[::]:7447", False),
+        ("tcp/192.168.1.20:7447", False),
+        ("tcp/robot.example:7447", False),
+    ],
+    ids=["127.0.0.1", "127/8", "::1", "localhost", "any-v4", "any-v6", "lan", "name"],
+)
+def test_a_listener_beyond_loopback_is_refused_with_the_reason(endpoint: str, ok: bool) -> None:
+    """Without a secure mode, a router listening beyond loopback would let anyone on the
+    network command the arm: refused, saying why and what to do instead."""
+    if ok:
+        assert BusConfig(mode="router", listen=[endpoint]).listen == [endpoint]
+        return
+    with pytest.raises(ValueError, match="would open the bus to the network.*tunnel"):
+        BusConfig(mode="router", listen=[endpoint])
+    assert check_endpoint(endpoint) == endpoint  # connecting there is another matter

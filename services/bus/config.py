@@ -8,6 +8,7 @@ connected to it; ``--connect tcp/HOST:PORT`` moves a service to another machine.
 from __future__ import annotations
 
 import enum
+import ipaddress
 import json
 import os
 import re
@@ -49,7 +50,26 @@ def check_endpoint(endpoint: str, *, listen: bool = False) -> str:
     port = int(match["port"])
     if port > 65535 or (port == 0 and not listen):
         raise ValueError(f"endpoint {endpoint!r}: port must be in 1..65535")
+    if listen and not _loopback(match["host"]):
+        raise ValueError(
+            f"listening on {endpoint!r} would open the bus to the network: anyone who reaches "
+            "it could command the arm and the base and read the simulator's ground truth. "
+            "stowbot has no secure mode yet (TLS with certificates, access control), so it "
+            f"listens on loopback only (e.g. {DEFAULT_ENDPOINT}); reach it from another "
+            "machine through a tunnel (ssh -L 7447:127.0.0.1:7447 HOST, then --connect "
+            "tcp/127.0.0.1:7447 there)"
+        )
     return endpoint
+
+
+def _loopback(host: str) -> bool:
+    """127.0.0.0/8, ::1 or localhost."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False  # a host name: it may resolve to anything
 
 
 LEASE_MS = 1000

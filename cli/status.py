@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 from concurrent.futures import ThreadPoolExecutor
 from typing import Annotated
 
+import msgspec
 import typer
 import zenoh
 from rich.console import Console
@@ -23,6 +25,9 @@ def status(
     timeout_s: Annotated[
         float, typer.Option("--timeout-s", min=0.05, help="How long to wait for answers.")
     ] = 1.0,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="One JSON object per service, for scripts.")
+    ] = False,
 ) -> None:
     """List the services alive on the bus with their health."""
     console = Console()
@@ -30,10 +35,42 @@ def status(
     with cli_session(connect, console) as session:
         services = alive_services(session, timeout_s)
         if not services:
-            console.print(f"no services seen on {where}", style="bold yellow", highlight=False)
+            if as_json:
+                typer.echo("[]")
+            else:
+                console.print(f"no services seen on {where}", style="bold yellow", highlight=False)
             raise typer.Exit(1)
+        if as_json:
+            typer.echo(json.dumps(health_rows(session, services, timeout_s), indent=2))
+            return
         table = health_table(session, services, where, timeout_s)
     console.print(table)
+
+
+def health_rows(
+    session: zenoh.Session, services: list[tuple[str, str]], timeout_s: float
+) -> list[dict]:
+    """Each (robot, service) with its health as plain data (``error`` when none came)."""
+    rows = []
+    answers = _answers(session, services, timeout_s)
+    for (robot, service), health in zip(services, answers, strict=True):
+        row = {"robot": robot, "service": service}
+        if isinstance(health, str):
+            row["error"] = health
+        else:
+            row.update(msgspec.to_builtins(health))
+            row.pop("type", None)
+        rows.append(row)
+    return rows
+
+
+def _answers(
+    session: zenoh.Session, services: list[tuple[str, str]], timeout_s: float
+) -> list[Health | str]:
+    if not services:
+        return []
+    with ThreadPoolExecutor(max_workers=min(16, len(services))) as pool:
+        return list(pool.map(lambda rs: _health(session, *rs, timeout_s), services))
 
 
 def alive_services(session: zenoh.Session, timeout_s: float) -> list[tuple[str, str]]:
@@ -52,20 +89,24 @@ def health_table(
     session: zenoh.Session, services: list[tuple[str, str]], where: str, timeout_s: float
 ) -> Table:
     """Ask each (robot, service) for its health, in parallel; one row each."""
-    answers: list[Health | str] = []
-    if services:
-        with ThreadPoolExecutor(max_workers=min(16, len(services))) as pool:
-            answers = list(pool.map(lambda rs: _health(session, *rs, timeout_s), services))
-    table = Table(title=f"services on {where}", title_justify="left")
-    for column in ("robot", "service", "pid", "uptime", "msgs in", "msgs out", "decode errors"):
-        table.add_column(column, justify="left" if column in ("robot", "service") else "right")
-    table.add_column("info", overflow="fold")
+    answers = _answers(session, services, timeout_s)
+    robots = sorted({robot for robot, _ in services})
+    one_robot = len(robots) == 1
+    title = f"services of {robots[0]} on {where}" if one_robot else f"services on {where}"
+    table = Table(title=title, title_justify="left", caption=CAPTION, caption_justify="left")
+    if not one_robot:
+        table.add_column("robot", no_wrap=True)
+    table.add_column("service", no_wrap=True)
+    for column in ("pid", "uptime", "in", "out", "bad"):
+        table.add_column(column, justify="right", no_wrap=True)
+    table.add_column("info", overflow="fold", ratio=1, min_width=20)
     for (robot, service), health in zip(services, answers, strict=True):
+        first = [] if one_robot else [robot]
         if isinstance(health, str):
-            table.add_row(robot, service, "-", "-", "-", "-", "-", f"[red]{escape(health)}[/]")
+            table.add_row(*first, service, "-", "-", "-", "-", "-", f"[red]{escape(health)}[/]")
             continue
         table.add_row(
-            robot,
+            *first,
             service,
             str(health.pid),
             _duration(health.uptime_s),
@@ -75,6 +116,9 @@ def health_table(
             escape(" ".join(f"{k}={_fmt(v)}" for k, v in health.info.items())),
         )
     return table
+
+
+CAPTION = "in/out: messages received and sent; bad: malformed ones, counted and dropped"
 
 
 def _health(session: zenoh.Session, robot: str, service: str, timeout_s: float) -> Health | str:

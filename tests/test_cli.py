@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -174,12 +175,17 @@ def test_up_restarts_a_killed_service_and_says_so(tmp_path) -> None:
                 return int(proc.name)
         return None
 
-    def alive() -> str:
-        return _stowbot("status", "--connect", endpoint, "--timeout-s", "3", env=env).stdout
+    def on_bus() -> dict[str, int]:
+        """Service -> pid, from `stowbot status --json`."""
+        out = _stowbot("status", "--connect", endpoint, "--timeout-s", "3", "--json", env=env)
+        try:
+            return {row["service"]: row.get("pid") for row in json.loads(out.stdout)}
+        except ValueError:
+            return {}
 
     try:
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not ("packing" in alive() and packing_pid()):
+        while time.monotonic() < deadline and not ("packing" in on_bus() and packing_pid()):
             time.sleep(1.0)
         first = packing_pid()
         assert first is not None, "packing never came up"
@@ -190,9 +196,9 @@ def test_up_restarts_a_killed_service_and_says_so(tmp_path) -> None:
         second = packing_pid()
         assert second not in (None, first), "packing was not started again"
         deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and str(second) not in alive():
+        while time.monotonic() < deadline and on_bus().get("packing") != second:
             time.sleep(1.0)
-        assert str(second) in alive()  # the new process, on the bus
+        assert on_bus().get("packing") == second  # the new process, on the bus
     finally:
         up.send_signal(2)  # Ctrl-C
         out, _ = up.communicate(timeout=90)

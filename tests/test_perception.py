@@ -265,3 +265,36 @@ def test_perceive_command_writes_the_pictures(occupied_views, tmp_path, command:
     for name in PICTURES[command]:
         assert (tmp_path / f"{name}.png").stat().st_size > 0
     assert "IoU" in result.output
+
+
+def test_a_tray_outline_with_both_short_sides_hidden_keeps_the_trays_size() -> None:
+    """Only the middle of the two long sides seen (the arm before one short side, a tall
+    object on the other), so the seen region is wider than long: the fit took its longer
+    side for the tray's length, the real length was then unbounded, and fits of 5.1 m
+    ("tray not found") were seen in runs. Both orientations are tried within the tray's
+    inner and outer size; the right one fits, and a whole outline is fitted to 1.5 mm."""
+    from services.perception.tray import fit_tray_outline, min_area_rectangle
+
+    rng = np.random.default_rng(0)
+    a, b = 0.20, 0.16  # true outer half sides
+    inner = np.array([0.185, 0.145])
+    for _ in range(20):
+        u = rng.uniform(-0.6 * a, 0.6 * a, 200)
+        long_sides = np.c_[u, np.where(np.arange(200) < 100, b, -b)]
+        long_sides += rng.normal(0, 0.001, long_sides.shape)
+        band = np.c_[rng.uniform(-0.6 * a, 0.6 * a, 500), rng.uniform(-b, b, 500)]
+        rect = fit_tray_outline(long_sides, min_area_rectangle(band), inner, 0.03, 0.003)
+        across = abs(np.sin(rect.angle_rad)) > 0.5  # (the first side along v)
+        length, width = rect.half_m[::-1] if across else rect.half_m
+        assert 0.185 <= length <= 0.215 and width == pytest.approx(b, abs=2e-3)
+    t = rng.uniform(-1, 1, 400)
+    whole = np.concatenate(
+        [
+            np.c_[t * a, np.full(400, b)],
+            np.c_[t * a, np.full(400, -b)],
+            np.c_[np.full(400, a), t * b],
+            np.c_[np.full(400, -a), t * b],
+        ]
+    ) + rng.normal(0, 0.001, (1600, 2))
+    rect = fit_tray_outline(whole, min_area_rectangle(whole), inner, 0.03, 0.003)
+    np.testing.assert_allclose(np.sort(rect.half_m), [b, a], atol=1.5e-3)

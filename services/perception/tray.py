@@ -211,12 +211,19 @@ def rectangle_distance_m(params: np.ndarray, uv_m: np.ndarray) -> np.ndarray:
 
 
 def fit_rectangle(
-    edge_uv_m: np.ndarray, start: Rectangle, min_half_m: np.ndarray, scale_m: float
+    edge_uv_m: np.ndarray,
+    start: Rectangle,
+    min_half_m: np.ndarray,
+    max_half_m: np.ndarray,
+    scale_m: float,
 ) -> Rectangle:
     """Least squares (robust, soft-L1 at ``scale_m``) of the edge points' distance to a
-    rectangle, from ``start``, with half sides no smaller than ``min_half_m``."""
+    rectangle, from ``start``, with half sides between ``min_half_m`` and ``max_half_m`` (the
+    tray's inner and outer size). Without the upper bound a tray whose two short sides are
+    hidden (the arm before one, a tall object on the other) had a free length: fits of 5.1 and
+    5.5 m were seen in runs (and up to 1.4 m in synthetic fits), and the tray was not found."""
     lo = np.array([-np.inf, -np.inf, start.angle_rad - np.pi / 4, *min_half_m])
-    hi = np.array([np.inf, np.inf, start.angle_rad + np.pi / 4, np.inf, np.inf])
+    hi = np.array([np.inf, np.inf, start.angle_rad + np.pi / 4, *max_half_m])
     x0 = np.clip(start.params(), lo + 1e-9, hi - 1e-9)
     fit = least_squares(
         rectangle_distance_m,
@@ -227,6 +234,22 @@ def fit_rectangle(
         f_scale=scale_m,
     )
     return Rectangle(centre_m=fit.x[:2], angle_rad=float(fit.x[2]), half_m=fit.x[3:])
+
+
+def fit_tray_outline(
+    edge_uv_m: np.ndarray, start: Rectangle, inner_half_m: np.ndarray, wall_m: float, scale_m: float
+) -> Rectangle:
+    """The rectangle of the tray's outline: its half sides between the tray's inner size and
+    that plus a wall, the tray's length along either side of ``start`` (the seen region's
+    longer side is not always the tray's: with its ends hidden, a tray is seen wider than
+    long), whichever fits the edge points better (median distance)."""
+    fits = [
+        fit_rectangle(edge_uv_m, start, half, half + wall_m, scale_m)
+        for half in (inner_half_m, inner_half_m[::-1])
+    ]
+    return min(
+        fits, key=lambda r: float(np.median(np.abs(rectangle_distance_m(r.params(), edge_uv_m))))
+    )
 
 
 def min_area_rectangle(uv_m: np.ndarray) -> Rectangle:
@@ -268,12 +291,12 @@ def locate_tray(
     origin = -floor.offset_m * floor.normal  # a point on the floor plane
     start = min_area_rectangle((points[band] - origin) @ basis[:, :2])
     inner_half = np.array([size.width_mm, size.depth_mm]) / 2000.0
-    if (start.half_m[0] >= start.half_m[1]) != (inner_half[0] >= inner_half[1]):
-        inner_half = inner_half[::-1]  # the start's first side is the tray's depth
     edge_uv = (points[edge] - origin) @ basis[:, :2]
     if len(edge_uv) < 5:  # the rectangle has 5 parameters
         raise TrayNotFound(f"no tray outline in view: {len(edge_uv)} edge pixels")
-    rect = fit_rectangle(edge_uv, start, inner_half, config.edge_tolerance_m)
+    rect = fit_tray_outline(
+        edge_uv, start, inner_half, config.max_wall_mm / 1000.0, config.edge_tolerance_m
+    )
     off_mm = 1000.0 * float(np.median(np.abs(rectangle_distance_m(rect.params(), edge_uv))))
     if off_mm > 1000.0 * config.edge_tolerance_m:
         raise TrayNotFound(

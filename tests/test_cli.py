@@ -87,16 +87,9 @@ def _stowbot(*args: str, **kw) -> subprocess.CompletedProcess:
     )
 
 
-PROCESSES = ("router", "sim", "perception", "packing", "arm", "posture")
-EXPECTED = (*PROCESSES, "camera-head", "lidar-base")  # the sim host runs the sensor services
-
-
-@pytest.mark.render
-@pytest.mark.slow
-def test_up_runs_processes_that_status_sees(tmp_path) -> None:
-    endpoint = free_tcp_endpoint()
-    env = {**os.environ, "COLUMNS": "200"}
-    up = subprocess.Popen(
+def _up(endpoint: str, log_dir, env: dict, duration_s: float) -> subprocess.Popen:
+    """`stowbot up` as a child process (its output piped), stopping by itself."""
+    return subprocess.Popen(
         [
             sys.executable,
             "-m",
@@ -105,9 +98,9 @@ def test_up_runs_processes_that_status_sees(tmp_path) -> None:
             "--listen",
             endpoint,
             "--log-dir",
-            str(tmp_path),
+            str(log_dir),
             "--duration-s",
-            "60",
+            str(duration_s),
             "--realtime-factor",
             "0",
         ],
@@ -116,6 +109,17 @@ def test_up_runs_processes_that_status_sees(tmp_path) -> None:
         text=True,
         env=env,
     )
+
+
+PROCESSES = ("router", "sim", "perception", "packing", "arm", "posture")
+EXPECTED = (*PROCESSES, "camera-head", "lidar-base")  # the sim host runs the sensor services
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_up_runs_processes_that_status_sees(tmp_path) -> None:
+    endpoint, env = free_tcp_endpoint(), {**os.environ, "COLUMNS": "200"}
+    up = _up(endpoint, tmp_path, env, duration_s=60)
     try:
         deadline = time.monotonic() + 60
         seen = ""
@@ -141,28 +145,8 @@ def test_up_restarts_a_killed_service_and_says_so(tmp_path) -> None:
     the bus), `up` says so, and Ctrl-C still stops everything cleanly."""
     import signal
 
-    endpoint = free_tcp_endpoint()
-    env = {**os.environ, "COLUMNS": "200"}
-    up = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "cli",
-            "up",
-            "--listen",
-            endpoint,
-            "--log-dir",
-            str(tmp_path),
-            "--duration-s",
-            "90",
-            "--realtime-factor",
-            "0",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env=env,
-    )
+    endpoint, env = free_tcp_endpoint(), {**os.environ, "COLUMNS": "200"}
+    up = _up(endpoint, tmp_path, env, duration_s=90)
 
     def packing_pid() -> int | None:
         want = ["-m", "services.packing", "--connect", endpoint]

@@ -77,11 +77,13 @@ def check_transforms(name: str, transforms: np.ndarray, tol: float = 1e-6) -> No
         raise ValueError(f"{name} must be finite")
     r = t[:, :3, :3]
     eye = np.broadcast_to(np.eye(3), r.shape)
-    if (
-        not np.allclose(t[:, 3], [0.0, 0.0, 0.0, 1.0], atol=tol)
-        or not np.allclose(r @ r.transpose(0, 2, 1), eye, atol=tol)
-        or not np.allclose(np.linalg.det(r), 1.0, atol=tol)
-    ):
+    with np.errstate(over="ignore", invalid="ignore"):  # (huge entries: not a rotation)
+        rigid = (
+            np.allclose(t[:, 3], [0.0, 0.0, 0.0, 1.0], atol=tol)
+            and np.allclose(r @ r.transpose(0, 2, 1), eye, atol=tol)
+            and np.allclose(np.linalg.det(r), 1.0, atol=tol)
+        )
+    if not rigid:
         raise ValueError(f"{name} must be rigid transforms (a rotation and 0 0 0 1 below)")
 
 

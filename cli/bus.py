@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import queue
 import time
 from collections import deque
@@ -18,6 +19,7 @@ from services.bus import codec
 from services.bus.codec import DecodeError
 from services.bus.config import BusError, ConnectOption, from_cli, open_session
 
+log = logging.getLogger(__name__)
 app = typer.Typer(no_args_is_help=True, help="Look at the bus.")
 
 
@@ -29,8 +31,12 @@ def cli_session(connect: list[str] | None, console: Console) -> Iterator[zenoh.S
         session = open_session(cfg)
     except BusError as exc:
         where = ", ".join(cfg.connect)
-        console.print(f"[bold red]error:[/] no Zenoh router reachable at {where}", highlight=False)
-        console.print(Text(f"  {exc}", style="dim"), soft_wrap=True)
+        console.print(
+            f"[bold red]error:[/] no Zenoh router reachable at {where} (start the stack with "
+            "`stowbot up`, or give --connect / STOWBOT_CONNECT)",
+            highlight=False,
+        )
+        log.debug("opening a session failed: %s", exc)
         raise typer.Exit(1) from None
     try:
         yield session

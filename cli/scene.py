@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.table import Table
+from rich.table import Column, Table
 
 from cli.errors import config_errors
 from services.common.yamlio import ConfigError, load_typed
@@ -19,7 +19,7 @@ console = Console()
 @app.command("list")
 def list_() -> None:
     """List the scenes in scenes/."""
-    table = Table("scene", "objects", "furniture", "cameras", "description")
+    table = Table(Column("scene", no_wrap=True), "objects", "furniture", "cameras", "description")
     for path in list_scenes():
         try:
             s = load_typed(path, Scene)

@@ -124,6 +124,10 @@ CAPTION = "in/out: messages received and sent; bad: malformed ones, counted and 
 def _health(session: zenoh.Session, robot: str, service: str, timeout_s: float) -> Health | str:
     try:
         return rpc.call(session, keys.health(service, robot), HealthRequest(), Health, timeout_s)
+    except rpc.RpcTimeout:
+        # (The sim host and its sensors answer between physics steps: busy rendering its
+        # first frame, it can take longer.)
+        return f"alive, no health answer within {timeout_s:g} s (busy? --timeout-s waits longer)"
     except (rpc.RpcError, DecodeError) as exc:
         return str(exc)
 

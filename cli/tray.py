@@ -13,7 +13,7 @@ from typing import Annotated
 import msgspec
 import typer
 from rich.console import Console
-from rich.table import Table
+from rich.table import Column, Table
 
 from cli.errors import config_errors, err_console
 from services.world.spec import list_scenes
@@ -104,7 +104,14 @@ def list_(ctx: typer.Context) -> None:
     with config_errors():
         trays = load_trays(path)
     table = Table(
-        "tray", "width (mm)", "depth (mm)", "rim (mm)", "colour", "scenes", title=str(path)
+        Column("tray", no_wrap=True),
+        Column("width", justify="right", min_width=5, no_wrap=True),
+        Column("depth", justify="right", min_width=5, no_wrap=True),
+        Column("rim", justify="right", min_width=3, no_wrap=True),
+        Column("color", no_wrap=True),
+        Column("scenes", no_wrap=True),
+        title=f"{path} (sizes in mm)",
+        pad_edge=False,
     )
     for name, t in trays.items():
         table.add_row(
@@ -113,7 +120,7 @@ def list_(ctx: typer.Context) -> None:
             f"{t.depth_mm:g}",
             f"{t.rim_height_mm:g}",
             " ".join(f"{c:g}" for c in t.color),
-            ", ".join(_scenes_using(name)),
+            "\n".join(_scenes_using(name)),
         )
     console.print(table)
 

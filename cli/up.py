@@ -106,10 +106,10 @@ def up(
         pass
     finally:
         signal.signal(signal.SIGTERM, previous)
-        console.print("stopping…")
+        console.print("\nstopping…" if not console.is_terminal else "stopping…")
         if session is not None:
             session.close()
         stop_all(procs)
-        for p in procs:
+        for p in reversed(procs):  # (in the order they were stopped)
             console.print(f"  {p.name}: exit code {p.returncode}")
     raise typer.Exit(code)

@@ -86,7 +86,8 @@ class PostureService(Service):
         self.serve(self.base_face_key, BaseFaceRequest, self.base_face)
 
     def health_info(self) -> dict[str, InfoValue]:
-        return {"clip": self.clip.peek_status(), "answered": self._answered}
+        # (The first clause: the how-to-fix is in the README and in each verdict's detail.)
+        return {"clip": self.clip.peek_status().split(";")[0], "answered": self._answered}
 
     # --- handlers (plain methods: tests call them directly too) ----------------------------
     def verify(self, request: PostureRequest) -> PostureReply:

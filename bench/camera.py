@@ -204,9 +204,9 @@ def measure_camera(
         done()
 
     cams = {c.name: scaled(c, scale) for c in [*spec.robot.cameras, *spec.cameras]}
-    marker, container = cams["marker"], cams["container_top"]
+    wrist, container = cams["wrist"], cams["container_top"]
     between = max(1, round(0.1 / world.dt_s))  # 0.1 s of the swing between moving frames
-    moving_driver = CameraDriver(world, marker)
+    moving_driver = CameraDriver(world, wrist)
 
     def swing() -> float:
         for _ in range(between):
@@ -215,7 +215,7 @@ def measure_camera(
 
     clean = {
         name: CameraDriver(world, msgspec.structs.replace(cams[name], noise=None))
-        for name in ("marker", "container_top")
+        for name in ("wrist", "container_top")
     }
 
     def still(cam: CameraSpec, noise: bool = True) -> CameraCost:
@@ -223,14 +223,14 @@ def measure_camera(
         return _cost(driver, cam, frames, done, clean=not noise)
 
     costs = [
-        still(marker, noise=False),
-        still(marker),
-        _cost(moving_driver, marker, frames, done, swing),
+        still(wrist, noise=False),
+        still(wrist),
+        _cost(moving_driver, wrist, frames, done, swing),
         still(container, noise=False),
         still(container),
         still(cams["head"]),
     ]
-    noise = [n for c in (marker, container) for n in _noise_costs(clean[c.name], c, frames)]
+    noise = [n for c in (wrist, container) for n in _noise_costs(clean[c.name], c, frames)]
     return CameraFigures(cameras=costs, physics=physics, physics_hz=spec.physics_hz, noise=noise)
 
 

@@ -9,7 +9,7 @@
 # (6x6, 8 mm; two per product, 2 x 64 mm^2 of the 400 mm^2 allowed). Each seed moves every
 # product by up to 8 mm and turns it by up to 4 deg (jitter).
 # The robot is the paper's: a UR5e on a mobile base with a gripper and a suction pad on its
-# wrist. The wrist carries the marker camera (1440 x 1080, 8 mm lens ~ 26.5 deg vertical field
+# wrist. The wrist carries the marker camera `wrist` (1440 x 1080, 8 mm lens ~ 26.5 deg vertical field
 # of view); the body a forward camera looking down 30 deg.
 name: store
 description: Sliding three-tier shelf with 18 products, a restock container of 9, a disposal bin.
@@ -28,7 +28,7 @@ robot:
       near_m: 0.1
       far_m: 6.0
       rate_hz: 2
-    - name: marker
+    - name: wrist
       link: wrist_camera_link
       width: 1440
       height: 1080

@@ -21,7 +21,7 @@ robot:
       near_m: 0.1
       far_m: 6.0
       rate_hz: 2
-    - name: marker
+    - name: wrist
       link: wrist_camera_link
       width: 1440
       height: 1080

@@ -15,20 +15,20 @@ def test_the_camera_bench_times_each_camera_and_the_physics() -> None:
     ticks: list[int] = []
     figures = measure_camera(frames=1, scale=0.1, sim_s=0.05, done=lambda: ticks.append(1))
     assert len(ticks) == 2 + CAPTURE_ROWS and len(figures.cameras) == CAPTURE_ROWS
-    assert [c.noise for c in figures.cameras if c.camera == "marker"] == [
+    assert [c.noise for c in figures.cameras if c.camera == "wrist"] == [
         "none",
         "shot+read",
         "shot+read + blur",
     ]
     assert {(c.camera, c.width, c.height) for c in figures.cameras} == {
-        ("marker", 144, 108),
+        ("wrist", 144, 108),
         ("container_top", 64, 48),
         ("head", 64, 48),
     }
     assert all(len(c.frame_s) == 1 and c.median_s > 0 for c in figures.cameras)
     assert [(n.camera, n.what) for n in figures.noise] == [
-        ("marker", "shot+read"),
-        ("marker", "blur 10 px + shot+read"),
+        ("wrist", "shot+read"),
+        ("wrist", "blur 10 px + shot+read"),
         ("container_top", "shot+read"),
         ("container_top", "depth"),
     ]

@@ -241,10 +241,10 @@ def test_an_unknown_noise_field_is_refused(tmp_path) -> None:
 def test_the_store_cameras_are_noisy_as_their_sensors_are() -> None:
     store = load_scene("store")
     cams = {c.name: c for c in [*store.robot.cameras, *store.cameras]}
-    marker, top = cams["marker"].noise, cams["container_top"].noise
-    assert marker is not None and top is not None and cams["head"].noise is None
-    assert 2.0 <= marker.read_noise_dn <= 3.0 and marker.full_well_e == pytest.approx(10_000)
-    assert marker.exposure_s > 0 and not marker.touches_depth  # an RGB camera
+    wrist, top = cams["wrist"].noise, cams["container_top"].noise
+    assert wrist is not None and top is not None and cams["head"].noise is None
+    assert 2.0 <= wrist.read_noise_dn <= 3.0 and wrist.full_well_e == pytest.approx(10_000)
+    assert wrist.exposure_s > 0 and not wrist.touches_depth  # an RGB camera
     assert 0.001 <= depth_sigma_m(0.5, top.depth_sigma_m, top.depth_sigma_per_m2) <= 0.002
     assert top.edge_dropout > 0
     for name in ("home_tidyup", "home_tidyup_hard", "home_tidyup_tray_occupied"):

@@ -1,4 +1,4 @@
-"""`stowbot scene render store --camera marker --look-at ...`: the wrist camera, aimed by the
+"""`stowbot scene render store --camera wrist --look-at ...`: the wrist camera, aimed by the
 arm's IK at the bottom tier's front, writes a 1440 x 1080 picture in which OpenCV finds the
 products' ArUco markers."""
 
@@ -16,8 +16,8 @@ pytestmark = [pytest.mark.render, pytest.mark.slow]
 
 
 def _render(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
-    """``stowbot scene render store --camera marker ARGS --out tmp/wrist.png``."""
-    argv = ["scene", "render", "store", "--camera", "marker", *args]
+    """``stowbot scene render store --camera wrist ARGS --out tmp/wrist.png``."""
+    argv = ["scene", "render", "store", "--camera", "wrist", *args]
     return subprocess.run(
         [sys.executable, "-m", "cli", *argv, "--out", str(tmp_path / "wrist.png")],
         capture_output=True,

@@ -67,9 +67,9 @@ def cameras_table(f: CameraFigures) -> Table:
     for column in ("camera", "size", "noise", "ms", "fps", "paper"):
         table.add_column(column, justify="right" if column in ("ms", "fps") else "left")
     for c in f.cameras:
-        paper = f"~{PAPER_CAMERA_FPS:g} fps" if c.camera == "marker" else ""
+        paper = f"~{PAPER_CAMERA_FPS:g} fps" if c.camera == "wrist" else ""
         table.add_row(
-            "wrist (marker)" if c.camera == "marker" else c.camera,
+            c.camera,
             f"{c.width}x{c.height}",
             c.noise,
             f"{1000 * c.median_s:.0f}",
@@ -84,8 +84,7 @@ def noise_table(f: CameraFigures) -> Table:
     for column in ("camera", "part", "ms"):
         table.add_column(column, justify="right" if column == "ms" else "left")
     for n in f.noise:
-        name = "wrist (marker)" if n.camera == "marker" else n.camera
-        table.add_row(name, n.what, f"{1000 * n.median_s:.0f}")
+        table.add_row(n.camera, n.what, f"{1000 * n.median_s:.0f}")
     return table
 
 

@@ -106,34 +106,38 @@ furniture:
     size_m: [0.40, 0.32, 0.45]
     wall_m: 0.01
     color: [0.35, 0.38, 0.45]
+# Expiry: each item's (store paper: disposal takes the expired ones, face-up puts the one that
+# expires first in front). At the store's clock one of each type's two on the shelf is past
+# it; the container's are the freshest.
+clock: 2026-12-18T09:00
 # Shelf products: poses in the shelf's frame (x along the boards, -y towards the front); the
 # marker face (-y) faces the front. Lunch boxes stand turned (their 15 cm side along the board).
 objects:
-  - {type: lunch_box, support: "shelf:0", pose: {x_m: -0.33, y_m: -0.05, yaw_deg: 90}, posture: default}
-  - {type: lunch_box, support: "shelf:0", pose: {x_m: -0.16, y_m: -0.05, yaw_deg: 90}, posture: default}
-  - {type: coleslaw, support: "shelf:0", pose: {x_m: -0.01, y_m: -0.10}, posture: default}
-  - {type: coleslaw, support: "shelf:0", pose: {x_m: 0.11, y_m: -0.10}, posture: default}
-  - {type: pudding_cup, support: "shelf:0", pose: {x_m: 0.23, y_m: -0.10}, posture: default}
-  - {type: pudding_cup, support: "shelf:0", pose: {x_m: 0.34, y_m: -0.10}, posture: default}
-  - {type: sandwich, support: "shelf:1", pose: {x_m: -0.32, y_m: -0.10}, posture: default}
-  - {type: sandwich, support: "shelf:1", pose: {x_m: -0.18, y_m: -0.10}, posture: default}
-  - {type: juice, support: "shelf:1", pose: {x_m: -0.04, y_m: -0.10}, posture: default}
-  - {type: juice, support: "shelf:1", pose: {x_m: 0.06, y_m: -0.10}, posture: default}
-  - {type: stick_salad, support: "shelf:1", pose: {x_m: 0.18, y_m: -0.10}, posture: default}
-  - {type: stick_salad, support: "shelf:1", pose: {x_m: 0.30, y_m: -0.10}, posture: default}
-  - {type: rice_ball, support: "shelf:2", pose: {x_m: -0.33, y_m: -0.10}, posture: default}
-  - {type: rice_ball, support: "shelf:2", pose: {x_m: -0.20, y_m: -0.10}, posture: default}
-  - {type: rice_ball_tuna, support: "shelf:2", pose: {x_m: -0.07, y_m: -0.10}, posture: default}
-  - {type: rice_ball_tuna, support: "shelf:2", pose: {x_m: 0.06, y_m: -0.10}, posture: default}
-  - {type: rice_ball_kelp, support: "shelf:2", pose: {x_m: 0.19, y_m: -0.10}, posture: default}
-  - {type: rice_ball_kelp, support: "shelf:2", pose: {x_m: 0.32, y_m: -0.10}, posture: default}
+  - {type: lunch_box, support: "shelf:0", pose: {x_m: -0.33, y_m: -0.05, yaw_deg: 90}, posture: default, expiry: 2026-12-18T03:00}
+  - {type: lunch_box, support: "shelf:0", pose: {x_m: -0.16, y_m: -0.05, yaw_deg: 90}, posture: default, expiry: 2026-12-18T22:00}
+  - {type: coleslaw, support: "shelf:0", pose: {x_m: -0.01, y_m: -0.10}, posture: default, expiry: 2026-12-25}
+  - {type: coleslaw, support: "shelf:0", pose: {x_m: 0.11, y_m: -0.10}, posture: default, expiry: 2026-12-17}
+  - {type: pudding_cup, support: "shelf:0", pose: {x_m: 0.23, y_m: -0.10}, posture: default, expiry: 2026-12-17}
+  - {type: pudding_cup, support: "shelf:0", pose: {x_m: 0.34, y_m: -0.10}, posture: default, expiry: 2026-12-25}
+  - {type: sandwich, support: "shelf:1", pose: {x_m: -0.32, y_m: -0.10}, posture: default, expiry: 2026-12-18T22:00}
+  - {type: sandwich, support: "shelf:1", pose: {x_m: -0.18, y_m: -0.10}, posture: default, expiry: 2026-12-18T03:00}
+  - {type: juice, support: "shelf:1", pose: {x_m: -0.04, y_m: -0.10}, posture: default, expiry: 2026-12-17}
+  - {type: juice, support: "shelf:1", pose: {x_m: 0.06, y_m: -0.10}, posture: default, expiry: 2026-12-25}
+  - {type: stick_salad, support: "shelf:1", pose: {x_m: 0.18, y_m: -0.10}, posture: default, expiry: 2026-12-18T22:00}
+  - {type: stick_salad, support: "shelf:1", pose: {x_m: 0.30, y_m: -0.10}, posture: default, expiry: 2026-12-18T03:00}
+  - {type: rice_ball, support: "shelf:2", pose: {x_m: -0.33, y_m: -0.10}, posture: default, expiry: 2026-12-18T03:00}
+  - {type: rice_ball, support: "shelf:2", pose: {x_m: -0.20, y_m: -0.10}, posture: default, expiry: 2026-12-18T22:00}
+  - {type: rice_ball_tuna, support: "shelf:2", pose: {x_m: -0.07, y_m: -0.10}, posture: default, expiry: 2026-12-18T22:00}
+  - {type: rice_ball_tuna, support: "shelf:2", pose: {x_m: 0.06, y_m: -0.10}, posture: default, expiry: 2026-12-18T03:00}
+  - {type: rice_ball_kelp, support: "shelf:2", pose: {x_m: 0.19, y_m: -0.10}, posture: default, expiry: 2026-12-18T03:00}
+  - {type: rice_ball_kelp, support: "shelf:2", pose: {x_m: 0.32, y_m: -0.10}, posture: default, expiry: 2026-12-18T22:00}
   # The restock container: one of each type (poses in the container's frame).
-  - {type: lunch_box, support: container, pose: {x_m: -0.13, y_m: 0.08}, posture: default}
-  - {type: coleslaw, support: container, pose: {x_m: -0.17, y_m: -0.10}, posture: default}
-  - {type: pudding_cup, support: container, pose: {x_m: -0.055, y_m: -0.10}, posture: default}
-  - {type: sandwich, support: container, pose: {x_m: 0.06, y_m: 0.11}, posture: default}
-  - {type: juice, support: container, pose: {x_m: 0.19, y_m: 0.11}, posture: default}
-  - {type: stick_salad, support: container, pose: {x_m: 0.19, y_m: 0.0}, posture: default}
-  - {type: rice_ball, support: container, pose: {x_m: 0.02, y_m: -0.08, yaw_deg: 90}, posture: default}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.07, y_m: -0.08, yaw_deg: 90}, posture: default}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.12, y_m: -0.08, yaw_deg: 90}, posture: default}
+  - {type: lunch_box, support: container, pose: {x_m: -0.13, y_m: 0.08}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: coleslaw, support: container, pose: {x_m: -0.17, y_m: -0.10}, posture: default, expiry: 2026-12-30}
+  - {type: pudding_cup, support: container, pose: {x_m: -0.055, y_m: -0.10}, posture: default, expiry: 2026-12-30}
+  - {type: sandwich, support: container, pose: {x_m: 0.06, y_m: 0.11}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: juice, support: container, pose: {x_m: 0.19, y_m: 0.11}, posture: default, expiry: 2026-12-30}
+  - {type: stick_salad, support: container, pose: {x_m: 0.19, y_m: 0.0}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.02, y_m: -0.08, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.07, y_m: -0.08, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.12, y_m: -0.08, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}

@@ -11,6 +11,9 @@ from pathlib import Path
 import cv2
 import pytest
 
+from services.world.products import object_name, product_table
+from services.world.spec import load_catalog, load_scene
+
 REPO = Path(__file__).resolve().parents[1]
 pytestmark = [pytest.mark.render, pytest.mark.slow]
 
@@ -35,6 +38,13 @@ def test_the_wrist_camera_aimed_at_the_shelf_shows_the_markers(tmp_path: Path) -
     detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_6X6_250))
     corners, ids, _ = detector.detectMarkers(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY))
     assert ids is not None and len(ids) >= 2, "no markers found in the wrist camera's view"
+    # Each id found is one the product table prints on a product of the bottom tier (the sim
+    # draws the table's markers: what perception reads the offsets from).
+    table = product_table(load_scene("store"), load_catalog().objects).by_marker()
+    scene = {object_name(o, i): o for i, o in enumerate(load_scene("store").objects)}
+    for marker_id in ids.ravel().tolist():
+        product, _ = table["DICT_6X6_250", marker_id]
+        assert scene[product.name].support == "shelf:0", (marker_id, product.name)
 
 
 def test_aiming_at_a_point_out_of_reach_or_a_malformed_one_is_refused(tmp_path: Path) -> None:

@@ -41,7 +41,14 @@ class ConfigError(ValueError):
 
 # The C parser where PyYAML has it (libyaml): the scene and layout files parse in ~6 ms with
 # it; walking the tree and re-serialising each scalar to load it took ~150 ms.
-_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+# Dates and times stay the text they are written as (a schema parses the ones it names, with
+# its own error): YAML 1.1 would turn `2026-12-17` into a date that no str field takes.
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
+    pass
+
+
+_Loader.add_constructor("tag:yaml.org,2002:timestamp", yaml.SafeLoader.construct_yaml_str)
+_LOADER = _Loader
 
 
 def _index(node: yaml.Node, path: tuple, lines: dict[tuple, int], name: str) -> None:

@@ -12,6 +12,7 @@ import numpy as np
 
 from services.common.geometry import rot_x, rot_y, rot_z
 from services.world.geometry import part_points
+from services.world.products import object_name
 from services.world.spec import ObjectModel, Posture, Scene
 
 
@@ -105,7 +106,7 @@ def sample_layout(
         z = base_z + rest_height_m(model, rotation) + 0.002
         placed.append(
             PlacedObject(
-                name=spec.name or f"{spec.type}_{i}",
+                name=object_name(spec, i),
                 type=spec.type,
                 posture=posture,
                 rotation=rotation,

@@ -26,28 +26,13 @@ from services.sim.fixtures import (
 from services.sim.layout import PlacedObject, sample_layout
 from services.sim.robot import Robot, ignore_floor_contacts, load_robot
 from services.sim.suction import PadSpec, SuctionGrip
-from services.world.spec import (
-    Catalog,
-    MarkerSpec,
-    ObjectModel,
-    Scene,
-    Shape,
-    load_catalog,
-)
+from services.world.products import PrintedMarker, ProductTable, product_table
+from services.world.spec import Catalog, ObjectModel, Scene, Shape, load_catalog
 from services.world.surfaces import RIGID_PLASTIC_LID, ObjectSurfaces
 from services.world.trays import load_trays
 
 # SAPIEN cylinders lie along x; our object frames put cylinder axes along z.
 _CYL_TO_Z = sapien.Pose(q=matrix_to_quat_wxyz(np.array([[0, 0, -1], [0, 1, 0], [1, 0, 0.0]])))
-
-
-@dataclass(kw_only=True)
-class MarkerInfo:
-    object_name: str
-    marker_id: int
-    dictionary: str
-    side_m: float
-    face: str
 
 
 @dataclass(kw_only=True)
@@ -59,7 +44,7 @@ class World:
     robot: Robot | None
     furniture: dict[str, FurnitureInfo]
     objects: dict[str, tuple[PlacedObject, sapien.Entity]]
-    markers: list[MarkerInfo] = field(default_factory=list)
+    products: ProductTable = field(default_factory=lambda: ProductTable(products=()))
     # The robot's suction cups by tool output (the vacuum valve that switches each).
     suction: dict[int, SuctionGrip] = field(default_factory=dict)
 
@@ -77,41 +62,20 @@ def _marker_texture(dictionary: str, marker_id: int, px: int = 96) -> sapien.ren
     return sapien.render.RenderTexture2D(rgba, "R8G8B8A8Unorm", filter_mode="nearest")
 
 
-# Per face: (axis, sign, right, up) with right x up = the outward normal, so that a marker reads
-# unmirrored from outside the object (a mirrored ArUco marker is not detected).
-_FACES = {
-    "+z": (2, 1, (1, 0, 0), (0, 1, 0)),
-    "-z": (2, -1, (1, 0, 0), (0, -1, 0)),
-    "+x": (0, 1, (0, 1, 0), (0, 0, 1)),
-    "-x": (0, -1, (0, -1, 0), (0, 0, 1)),
-    "+y": (1, 1, (-1, 0, 0), (0, 0, 1)),
-    "-y": (1, -1, (1, 0, 0), (0, 0, 1)),
-}
-
-
-def _marker_quad(
-    model: ObjectModel, marker: MarkerSpec, tex
-) -> sapien.render.RenderShapeTriangleMesh:
-    """A textured square on one face of the object's bounding box (0.5 mm proud of it)."""
-    from services.sim.layout import model_points
-
-    pts = model_points(model)
-    lo, hi = pts.min(0), pts.max(0)
-    axis, sign, right, up = _FACES[marker.face]
-    # The quad includes the white quiet zone drawn around the marker (1/6 of its side each way).
+def _marker_quad(marker: PrintedMarker, tex) -> sapien.render.RenderShapeTriangleMesh:
+    """A textured square where the product table puts the marker (with its white quiet zone,
+    1/6 of the side each way)."""
     s = marker.side_m * (1 + 2 / 6) / 2
-    center = (lo + hi) / 2
-    center[axis] = (hi if sign > 0 else lo)[axis] + sign * 0.0005
-    r, u = np.asarray(right, float), np.asarray(up, float)
+    frame = marker.in_object
+    center, r, u, normal = frame[:3, 3], frame[:3, 0], frame[:3, 1], frame[:3, 2]
     corners = [center + s * (dr * r + du * u) for dr, du in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
     verts = np.array(corners, np.float32)
-    normal = np.zeros(3, np.float32)
-    normal[axis] = sign
     tris = np.array([[0, 1, 2], [0, 2, 3]], np.uint32)
     uvs = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)  # image row 0 at the top
     mat = sapien.render.RenderMaterial(base_color=[1, 1, 1, 1], roughness=0.9)
     mat.base_color_texture = tex
-    return sapien.render.RenderShapeTriangleMesh(verts, tris, np.tile(normal, (4, 1)), uvs, mat)
+    normals = np.tile(normal.astype(np.float32), (4, 1))
+    return sapien.render.RenderShapeTriangleMesh(verts, tris, normals, uvs, mat)
 
 
 def _build_object(
@@ -181,24 +145,15 @@ def build_world(spec: Scene, seed: int | None = None, with_robot: bool = True) -
     static_mat = scene.create_physical_material(0.8, 0.8, 0.0)
     furniture = build_furniture(scene, spec.furniture, load_trays(), static_mat)
     placed = sample_layout(spec, catalog.objects, seed, support_surfaces(furniture))
+    products = product_table(spec, catalog.objects)
+    printed = {p.name: p.markers for p in products.products}
     objects: dict[str, tuple[PlacedObject, sapien.Entity]] = {}
-    markers: list[MarkerInfo] = []
     for p in placed:
         model = catalog.objects[p.type]
         mat = scene.create_physical_material(model.friction, model.friction, 0.0)
-        quads = []
-        for m in model.markers:
-            marker_id = len(markers)
-            quads.append(_marker_quad(model, m, _marker_texture(m.dictionary, marker_id)))
-            markers.append(
-                MarkerInfo(
-                    object_name=p.name,
-                    marker_id=marker_id,
-                    dictionary=m.dictionary,
-                    side_m=m.side_m,
-                    face=m.face,
-                )
-            )
+        quads = [
+            _marker_quad(m, _marker_texture(m.dictionary, m.marker_id)) for m in printed[p.name]
+        ]
         objects[p.name] = (p, _build_object(scene, p, model, mat, quads))
     robot = None
     if with_robot:
@@ -218,7 +173,7 @@ def build_world(spec: Scene, seed: int | None = None, with_robot: bool = True) -
         robot=robot,
         furniture=furniture,
         objects=objects,
-        markers=markers,
+        products=products,
         suction=_suction_grips(scene, robot, surfaces) if robot is not None else {},
     )
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import enum
 import math
+import re
+from datetime import datetime
 from pathlib import Path
 
 import msgspec
@@ -74,6 +76,21 @@ class Part(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
             raise ValueError(f"color must be 3 or 4 numbers in [0, 1], got {list(self.color)}")
 
 
+# OpenCV's predefined ArUco dictionaries: DICT_<bits>X<bits>_<how many ids>.
+_DICTIONARY = re.compile(r"DICT_([4-7])X\1_(50|100|250|1000)")
+
+
+def dictionary_size(name: str) -> int:
+    """How many marker ids an ArUco dictionary named as OpenCV names it holds."""
+    m = _DICTIONARY.fullmatch(name)
+    if m is None:
+        raise ValueError(
+            f"dictionary must be an OpenCV ArUco dictionary DICT_<n>X<n>_<ids> (n 4-7, ids "
+            f"50, 100, 250 or 1000), got {name!r}"
+        )
+    return int(m.group(2))
+
+
 class MarkerSpec(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     face: str  # +x -x +y -y +z -z of the object's bounding box
     dictionary: str = "DICT_6X6_250"
@@ -83,6 +100,7 @@ class MarkerSpec(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
         if self.face not in ("+x", "-x", "+y", "-y", "+z", "-z"):
             raise ValueError(f"face must be one of +x -x +y -y +z -z, got {self.face!r}")
         _within("side_m", self.side_m, 0.002, 0.2)
+        dictionary_size(self.dictionary)
 
 
 NON_DEFAULT = (Posture.LYING, Posture.LYING_OTHER, Posture.UPSIDE_DOWN)
@@ -303,12 +321,31 @@ class Furniture(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
                 )
 
 
+def _iso_time(name: str, text: str | None) -> datetime | None:
+    if text is None:
+        return None
+    try:
+        return datetime.fromisoformat(text)
+    except ValueError:
+        raise FieldProblem(
+            (name,), f"{name} must be an ISO date or date and time (2026-12-18T09:00), got {text!r}"
+        ) from None
+
+
 class ObjectPlacement(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     type: str
     name: str | None = None
     pose: Pose2D | None = None  # None: a seeded random spot in the search area
     support: str | None = None  # a furniture name (table, tray, shelf tier "shelf:1", container)
     posture: Posture | None = None  # None: seeded, from the scene's posture mix
+    expiry: str | None = None  # a product's expiry: ISO date or date and time
+
+    def __post_init__(self) -> None:
+        _iso_time("expiry", self.expiry)
+
+    @property
+    def expiry_time(self) -> datetime | None:
+        return _iso_time("expiry", self.expiry)
 
 
 class PlacementJitter(msgspec.Struct, kw_only=True, forbid_unknown_fields=True, frozen=True):
@@ -346,7 +383,14 @@ class Scene(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     search_area: SearchArea | None = None
     non_default_count: int = 0  # how many randomly-postured objects are non-default
     jitter: PlacementJitter | None = None  # seeded offsets of the posed objects
+    # The store's date and time when a run starts: a product whose expiry is before it is due
+    # for disposal (store scenes; ISO date or date and time).
+    clock: str | None = None
     objects: list[ObjectPlacement] = []
+
+    @property
+    def clock_time(self) -> datetime | None:
+        return _iso_time("clock", self.clock)
 
     def drivable_bounds_m(self, margin_m: float = 2.0) -> tuple[float, float, float, float]:
         """(x_min, y_min, x_max, y_max) the base may be sent to: the box around the robot's
@@ -376,6 +420,10 @@ class Scene(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
             raise ValueError("objects without a pose need a search_area")
         if not (0 <= self.non_default_count <= len(self.objects)):
             raise ValueError("non_default_count must be between 0 and the number of objects")
+        _iso_time("clock", self.clock)
+        times = [o.expiry_time for o in self.objects if o.expiry is not None]
+        if times and len({t.tzinfo is None for t in times + [self.clock_time or times[0]]}) > 1:
+            raise FieldProblem(("clock",), "clock and expiries: all with a time zone or none")
 
 
 def scene_path(name_or_path: str) -> Path:
@@ -400,11 +448,20 @@ def load_scene(name_or_path: str) -> Scene:
     known = load_catalog().objects
 
     def check(scene: Scene) -> None:
+        printed: dict[str, int] = {}
         for i, obj in enumerate(scene.objects):
             if obj.type not in known:
                 raise FieldProblem(
                     ("objects", i, "type"),
                     f"unknown object type {obj.type!r}; known: {', '.join(sorted(known))}",
                 )
+            for marker in known[obj.type].markers:
+                printed[marker.dictionary] = printed.get(marker.dictionary, 0) + 1
+                if printed[marker.dictionary] > dictionary_size(marker.dictionary):
+                    raise FieldProblem(
+                        ("objects", i, "type"),
+                        f"the scene's products print more markers of {marker.dictionary} "
+                        f"than it has ids ({dictionary_size(marker.dictionary)})",
+                    )
 
     return load_typed(path, Scene, check)

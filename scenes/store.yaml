@@ -32,6 +32,9 @@ robot:
       link: wrist_camera_link
       width: 1440
       height: 1080
+      # 2 x 2 samples a pixel, averaged: the sensor integrates light over its pixels, so that
+      # marker edges carry sub-pixel information (point-sampled, they fall on pixel edges).
+      supersample: 2
       fovy_deg: 26.5
       near_m: 0.05
       far_m: 3.0

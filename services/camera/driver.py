@@ -53,15 +53,20 @@ class CameraDriver:
                 spec.name,
                 links[spec.link].entity,
                 local,
-                spec.width,
-                spec.height,
+                spec.width * spec.supersample,
+                spec.height * spec.supersample,
                 fovy,
                 spec.near_m,
                 spec.far_m,
             )
         else:
             self._cam = world.scene.add_camera(
-                spec.name, spec.width, spec.height, fovy, spec.near_m, spec.far_m
+                spec.name,
+                spec.width * spec.supersample,
+                spec.height * spec.supersample,
+                fovy,
+                spec.near_m,
+                spec.far_m,
             )
             if spec.look_at_m is not None:
                 eye = np.asarray(spec.pose.xyz_m, float)
@@ -111,16 +116,29 @@ class CameraDriver:
         return moved * (self._noise.exposure_s / (stamp_s - t_prev))
 
     def _intrinsics(self) -> np.ndarray:
-        return np.asarray(self._cam.get_intrinsic_matrix(), np.float64)
+        """K in OpenCV's pixel convention (a pixel's centre at integer coordinates). SAPIEN's
+        matrix puts the principal point at (W/2, H/2) in the convention where pixel i spans
+        [i, i + 1] (a vertical edge through the optical axis falls between columns W/2 - 1
+        and W/2): half a pixel off for OpenCV, which biased marker poses by millimetres."""
+        k = np.asarray(self._cam.get_intrinsic_matrix(), np.float64).copy()
+        k[:2] /= self.spec.supersample  # of the rendered (supersampled) image, per pixel
+        k[0, 2] -= 0.5
+        k[1, 2] -= 0.5
+        return k
 
     def capture(self, stamp_s: float | None = None) -> RGBD:
         """Render now (at sim time ``stamp_s``, which motion blur needs; None: a still frame).
         The caller must have stepped physics; this updates the render state."""
         self._scene.update_render()
         self._cam.take_picture()
-        color = self._cam.get_picture("Color")
+        color = self._cam.get_picture("Color")[..., :3]
         position = self._cam.get_picture("Position")
-        rgb = (np.clip(color[..., :3], 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+        s = self.spec.supersample
+        if s > 1:  # each pixel the mean of its s x s samples; depth its centre sample's
+            h, w = self.spec.height, self.spec.width
+            color = color.reshape(h, s, w, s, 3).mean(axis=(1, 3))
+            position = position[s // 2 :: s, s // 2 :: s]
+        rgb = (np.clip(color, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
         depth = (-position[..., 2]).astype(np.float32)
         depth[(position[..., 3] >= 1.0) | (depth > self.spec.far_m)] = 0.0
         camera_to_world = self._camera_to_world()

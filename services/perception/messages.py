@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import msgspec
+import numpy as np
 
-from services.bus.codec import Message, NDArray, register
+from services.bus.codec import Message, NDArray, check_transforms, register
+from services.world.products import Product
+from services.world.spec import dictionary_size
 
 
 @register
@@ -54,3 +57,98 @@ class TrayReply(Message):
     mm_per_px: float
     free_fraction: float
     height_mm: NDArray | None = None  # float32 [H, W]: how high each occupied cell reaches
+
+
+class MarkerOnProduct(msgspec.Struct, kw_only=True):
+    """A marker a product carries (the store's product table: services/world/products.py)."""
+
+    dictionary: str  # DICT_6X6_250, DICT_4X4_50...
+    marker_id: int
+    side_m: float
+    in_object: NDArray  # float64 [4, 4]: the marker's frame in the product's frame
+
+    def __post_init__(self) -> None:
+        if self.in_object.shape != (4, 4) or self.in_object.dtype != "float64":
+            raise ValueError("in_object must be float64 [4, 4]")
+        check_transforms("in_object", self.in_object.numpy()[None])
+        if not (0.001 <= self.side_m <= 0.5):
+            raise ValueError(f"side_m must be within [0.001, 0.5] m, got {self.side_m}")
+        dictionary_size(self.dictionary)
+
+
+class ProductMarkers(msgspec.Struct, kw_only=True):
+    name: str
+    type: str
+    markers: list[MarkerOnProduct]
+
+    @classmethod
+    def of(cls, product: Product) -> ProductMarkers:
+        """A product of the store's product table, as a request names it."""
+        return cls(
+            name=product.name,
+            type=product.type,
+            markers=[
+                MarkerOnProduct(
+                    dictionary=m.dictionary,
+                    marker_id=m.marker_id,
+                    side_m=m.side_m,
+                    in_object=NDArray.of(np.asarray(m.in_object, np.float64)),
+                )
+                for m in product.markers
+            ],
+        )
+
+
+MAX_MARKER_FRAMES = 200
+
+
+@register
+class MarkersRequest(Message):
+    """Locate products by their markers: the camera's frames over ``window_s`` of sim time
+    (at most ``max_frames``), the paper's filters, one pose per product found."""
+
+    products: list[ProductMarkers]
+    camera: str = "wrist"
+    window_s: float = 3.0  # paper: 3 s
+    max_frames: int = 30
+    # Look only here (column_min, row_min, column_max, row_max) of the frame.
+    roi_px: tuple[int, int, int, int] | None = None
+
+    def __post_init__(self) -> None:
+        if not self.products:
+            raise ValueError("products: name at least one product to look for")
+        if not (0.0 <= self.window_s <= 30.0):
+            raise ValueError(f"window_s must be within [0, 30], got {self.window_s}")
+        if not (1 <= self.max_frames <= MAX_MARKER_FRAMES):
+            raise ValueError(f"max_frames must be within [1, {MAX_MARKER_FRAMES}]")
+        keys = [(m.dictionary, m.marker_id) for p in self.products for m in p.markers]
+        if len(set(keys)) != len(keys):
+            raise ValueError("products: a marker (dictionary, id) is given twice")
+        if self.roi_px is not None:
+            x0, y0, x1, y1 = self.roi_px
+            if not (0 <= x0 < x1 and 0 <= y0 < y1):
+                raise ValueError("roi_px must be column_min < column_max, row_min < row_max")
+
+
+class LocatedProduct(msgspec.Struct, kw_only=True):
+    name: str
+    type: str
+    product_to_world: NDArray  # float64 [4, 4]
+    dictionary: str  # the marker it was located by (the most frontal one)
+    marker_id: int
+    sightings: int  # of that marker in the window
+    kept: int  # of them, after DBSCAN and the 2-sigma filter
+    frames: int  # frames the product was seen in, by any of its markers
+    position_std_mm: float
+    angle_std_deg: float
+
+
+@register
+class MarkersReply(Message):
+    stamp_s: float  # sim time of the window's last frame
+    frames: int
+    window_s: float  # sim time from the first frame to the last
+    products: list[LocatedProduct]
+    missing: dict[str, str]  # product -> why it has no pose (never seen, scattered...)
+    unknown_detections: int  # markers found that no product asked for carries
+    detect_ms: float  # median per frame: preprocessing, detection, PnP

@@ -5,6 +5,8 @@ rendered now, so it never works from a stale image):
 
 - ``perception/objects``: ObjectsRequest -> ObjectsReply (objects in view, with Fig. 4 masks)
 - ``perception/tray``: TrayRequest -> TrayReply (corners and the dynamic tray mask)
+- ``perception/markers``: MarkersRequest -> MarkersReply (products by their ArUco markers,
+  over a window of the camera's frames: services/perception/markers.py)
 """
 
 from __future__ import annotations
@@ -19,8 +21,12 @@ from services.bus.messages import CaptureRequest, RGBDFrame
 from services.bus.rpc import RpcError, call
 from services.bus.service import Service
 from services.perception.config import MaskConfig, TrayConfig
+from services.perception.markers import ProductMarker, estimate_products, sightings_in_frame
 from services.perception.masks import object_mask
 from services.perception.messages import (
+    LocatedProduct,
+    MarkersReply,
+    MarkersRequest,
     ObjectsReply,
     ObjectsRequest,
     PerceivedObject,
@@ -53,6 +59,7 @@ class PerceptionService(Service):
     def on_start(self) -> None:
         self.serve(keys.perception("objects", self.robot), ObjectsRequest, self.objects)
         self.serve(keys.perception("tray", self.robot), TrayRequest, self.tray)
+        self.serve(keys.perception("markers", self.robot), MarkersRequest, self.markers)
 
     def health_info(self) -> dict[str, str | int | float | bool]:
         return {"requests": self._requests, "last_ms": round(self._last_ms, 1)}
@@ -121,6 +128,69 @@ class PerceptionService(Service):
             mm_per_px=req.mm_per_px,
             free_fraction=state.free_fraction,
             height_mm=NDArray.of(state.height_mm),
+        )
+
+    def markers(self, req: MarkersRequest) -> MarkersReply:
+        wanted = [
+            ProductMarker(
+                product=p.name,
+                dictionary=m.dictionary,
+                marker_id=m.marker_id,
+                side_m=m.side_m,
+                in_object=m.in_object.numpy(),
+            )
+            for p in req.products
+            for m in p.markers
+        ]
+        sightings, stamps, ms, unknown = [], [], [], 0
+        while len(stamps) < req.max_frames and (
+            not stamps or stamps[-1] - stamps[0] < req.window_s
+        ):
+            frame = self._frame(req.camera)
+            t0 = time.perf_counter()
+            seen = sightings_in_frame(
+                frame.rgb,
+                frame.intrinsics,
+                frame.camera_to_world,
+                frame.stamp_s,
+                wanted,
+                roi_px=req.roi_px,
+            )
+            ms.append((time.perf_counter() - t0) * 1e3)
+            sightings += seen.sightings
+            unknown += len(seen.unknown)
+            stamps.append(frame.stamp_s)
+        t0 = time.perf_counter()
+        found, failed = estimate_products(sightings)
+        self._done(t0)
+        types = {p.name: p.type for p in req.products}
+        located = []
+        for est in found:
+            e = est.marker_estimate
+            located.append(
+                LocatedProduct(
+                    name=est.product,
+                    type=types[est.product],
+                    product_to_world=NDArray.of(est.product_to_world),
+                    dictionary=est.marker.dictionary,
+                    marker_id=est.marker.marker_id,
+                    sightings=est.sightings,
+                    kept=int(e.kept.sum()),
+                    frames=est.frames,
+                    position_std_mm=e.position_std_m * 1e3,
+                    angle_std_deg=e.angle_std_deg,
+                )
+            )
+        seen_names = {s.marker.product for s in sightings}
+        missing = {p.name: "no marker of it seen" for p in req.products if p.name not in seen_names}
+        return MarkersReply(
+            stamp_s=stamps[-1],
+            frames=len(stamps),
+            window_s=stamps[-1] - stamps[0],
+            products=located,
+            missing={**missing, **failed},
+            unknown_detections=unknown,
+            detect_ms=float(np.median(ms)),
         )
 
     def _done(self, t0: float) -> None:

@@ -36,7 +36,14 @@ from services.bus.messages import (
     next_command_id,
 )
 from services.bus.rpc import RpcError, call
-from services.perception.messages import ObjectsReply, ObjectsRequest, TrayReply, TrayRequest
+from services.perception.messages import (
+    MarkersReply,
+    MarkersRequest,
+    ObjectsReply,
+    ObjectsRequest,
+    TrayReply,
+    TrayRequest,
+)
 from services.robots.description import RobotDescription
 from services.robots.fetch import FETCH
 from services.task.errors import StepFailed, StepTimeout
@@ -290,6 +297,12 @@ class RobotClient:
         return self.call("perception", keys.perception("tray", self.robot), req, TrayReply, 120.0)
 
     # --- plumbing ------------------------------------------------------------------------
+    def markers(self, req: MarkersRequest, timeout_s: float = 180.0) -> MarkersReply:
+        """Products by their markers over ``req.window_s`` of the camera's frames."""
+        return self.call(
+            "perception", keys.perception("markers", self.robot), req, MarkersReply, timeout_s
+        )
+
     def put(self, key: str, msg) -> None:
         self.session.put(key, encode(msg))
 

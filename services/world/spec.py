@@ -186,10 +186,17 @@ class CameraSpec(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     far_m: float = 10.0
     rate_hz: float = 5.0  # 0 = only on request (capture queryable)
     noise: CameraNoise | None = None  # None: frames exactly as rendered
+    # Samples per pixel along each axis, averaged: a sensor's pixel integrates the light over
+    # its area, a rasteriser samples its centre (edges then fall on pixel boundaries, which
+    # biases sub-pixel measurements such as marker corners). Costs supersample^2 the pixels.
+    supersample: int = 1
 
     def __post_init__(self) -> None:
         _within("width", self.width, 16, 4096)
         _within("height", self.height, 16, 4096)
+        _within("supersample", self.supersample, 1, 4)
+        _within("width x supersample", self.width * self.supersample, 16, 8192)
+        _within("height x supersample", self.height * self.supersample, 16, 8192)
         _within("fovy_deg", self.fovy_deg, 1.0, 170.0)
         _within("rate_hz", self.rate_hz, 0.0, 60.0)
         if not (0 < self.near_m < self.far_m):

@@ -227,3 +227,41 @@ def test_the_kinematics_bench_prints_its_figures(capsys) -> None:
     assert 0 < figures.jacobian_us < 1e5 and 0 < figures.ik_iteration_us < 1e5
     out = capsys.readouterr().out
     assert "FK + Jacobian" in out and "IK iteration" in out and "390" in out
+
+
+def test_the_pad_in_the_tcps_frame_is_the_product_of_the_fixed_joints() -> None:
+    """The suction pad's pose in the gripper TCP's frame from the URDF: both hang off the
+    tool plate (the composed tool: pad 90 mm off the palm's -x side, 110 mm out, turned
+    45 deg), so it is TCP->tool times tool->pad whatever the arm's joints."""
+    from services.arm.kinematics import fixed_offset
+    from services.robots import compose
+    from services.robots.ur5e import UR5E
+
+    path = UR5E.urdf_path()
+    pad = fixed_offset(path, UR5E.tcp_link, UR5E.frame_link("suction"))
+    tool_to_tcp, _ = Chain.from_urdf(path, "tool_link", UR5E.tcp_link, []).fk({})
+    tool_to_pad, _ = Chain.from_urdf(path, "tool_link", UR5E.suction_cup.pad_link, []).fk({})
+    np.testing.assert_allclose(pad, np.linalg.inv(tool_to_tcp) @ tool_to_pad, atol=1e-12)
+    # In the tool's axes the pad face sits at PAD_AT, its normal tilted 45 deg toward -x.
+    at_tool = tool_to_tcp @ pad
+    np.testing.assert_allclose(at_tool[:3, 3], compose.PAD_AT, atol=1e-9)
+    tilt = math.radians(45.0)
+    np.testing.assert_allclose(at_tool[:3, 0], [-math.sin(tilt), 0, math.cos(tilt)], atol=1e-9)
+    np.testing.assert_allclose(fixed_offset(path, UR5E.tcp_link, UR5E.tcp_link), np.eye(4))
+    assert UR5E.frame_link("gripper") == UR5E.tcp_link
+    assert FETCH.frame_link("gripper") == FETCH.tcp_link
+
+
+def test_a_frame_joined_by_a_moving_joint_or_unknown_is_refused() -> None:
+    from services.arm.kinematics import fixed_offset
+    from services.robots.ur5e import UR5E
+
+    path = UR5E.urdf_path()
+    with pytest.raises(ValueError, match="left_finger_joint"):
+        fixed_offset(path, UR5E.tcp_link, "left_finger_link")
+    with pytest.raises(ValueError, match="wrist_3_joint"):
+        fixed_offset(path, UR5E.tcp_link, "ur_wrist_2_link")
+    with pytest.raises(ValueError, match="no link 'nope'"):
+        fixed_offset(path, UR5E.tcp_link, "nope")
+    with pytest.raises(KeyError, match="no effector 'suction'"):
+        FETCH.frame_link("suction")

@@ -140,6 +140,14 @@ def test_an_unknown_effector_is_refused(arm) -> None:
     assert err.value.code == "bad_request" and "no effector 'suction'" in err.value.message
 
 
+def test_a_goal_in_the_frame_of_an_effector_the_fetch_lacks_is_refused(arm) -> None:
+    _, session = arm
+    goal = PoseGoal(tcp_to_world=_pose([0.6, 0.0, 0.5]), torso_m=0.2, frame="suction")
+    with pytest.raises(RpcError) as err:
+        call(session, keys.arm_skill("move_pose"), goal, ArmReply, timeout_s=30)
+    assert err.value.code == "bad_request" and "no effector 'suction'" in err.value.message
+
+
 def test_the_arm_chain_is_built_from_the_description() -> None:
     """The URDF's chains to the TCP and the head camera run through the description's joint
     groups: the base, the torso, then the arm (what IK moves) or the head."""

@@ -21,7 +21,7 @@ from services.arm.ur_ik import UrAnalyticSolver
 from services.bus import keys
 from services.bus.codec import NDArray, encode
 from services.bus.messages import BaseGoal, next_command_id
-from services.bus.rpc import call
+from services.bus.rpc import RpcError, call
 from services.robots import by_name
 from services.robots.description import JointGroup
 from services.robots.ur5e import UR5E
@@ -194,6 +194,26 @@ def test_the_two_slider_gripper_lifts_a_box(arm) -> None:
     time.sleep(0.5)
     assert juice.pose.p[2] - z0 > 0.09  # physics: the box rose with the hand
     _effector(session, "gripper", EffectorAction.RELEASE)
+
+
+PAD_DOWN = TOP_DOWN  # the pad's outward normal (its frame's x) along -z
+
+
+def test_a_goal_in_the_suction_pads_frame_puts_the_pad_there(arm) -> None:
+    host, session = arm
+    pad = _top_down([0.45, -0.15, 0.35])
+    goal = PoseGoal(tcp_to_world=NDArray.of(pad), duration_s=2.0, frame="suction")
+    reply = call(session, keys.arm_skill("move_pose"), goal, ArmReply, timeout_s=120)
+    assert reply.ok and reply.position_error_m < 0.005, reply.reason
+    at = _pose(host.world.robot.links[UR5E.suction_cup.pad_link])  # SAPIEN's pad link
+    assert np.linalg.norm(at[:3, 3] - pad[:3, 3]) < 0.005
+    assert np.degrees(np.arccos(np.clip(at[:3, 0] @ [0, 0, -1], -1, 1))) < 1.0
+    tcp = _pose(host.world.robot.links[UR5E.tcp_link])
+    assert np.linalg.norm(tcp[:3, 3] - pad[:3, 3]) > 0.05  # (not the gripper's TCP)
+    with pytest.raises(RpcError) as err:
+        wrong = PoseGoal(tcp_to_world=NDArray.of(pad), frame="vacuum")
+        call(session, keys.arm_skill("move_pose"), wrong, ArmReply, timeout_s=60)
+    assert err.value.code == "bad_request" and "no effector 'vacuum'" in err.value.message
 
 
 def test_the_suction_valve_is_switched_on_and_off(arm) -> None:

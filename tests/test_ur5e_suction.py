@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 from conftest import running_sim, scene_file
 
-from services.arm.kinematics import Chain
 from services.arm.messages import ArmReply, EffectorAction, EffectorCommand, PoseGoal
 from services.arm.service import ArmService
 from services.bus import keys
@@ -42,9 +41,6 @@ objects:
 
 # The pad's face down: its outward normal (the pad link's +x) along -z.
 PAD_DOWN = np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0.0]])
-TCP_TO_PAD, _ = Chain.from_urdf(UR5E.urdf_path(), "tool_link", SUCTION.pad_link, []).fk({})
-TOOL_TO_TCP, _ = Chain.from_urdf(UR5E.urdf_path(), "tool_link", UR5E.tcp_link, []).fk({})
-PAD_IN_TCP = np.linalg.inv(TOOL_TO_TCP) @ TCP_TO_PAD
 
 
 @pytest.fixture(scope="module")
@@ -55,10 +51,10 @@ def arm(tmp_path_factory):
 
 
 def _pad_to(session, xyz, duration_s: float = 2.0) -> ArmReply:
-    """Move the arm so the pad's face is at ``xyz``, facing down."""
+    """Move the arm so the pad's face is at ``xyz``, facing down (a goal in its frame)."""
     pad = np.eye(4)
     pad[:3, :3], pad[:3, 3] = PAD_DOWN, xyz
-    goal = PoseGoal(tcp_to_world=NDArray.of(pad @ np.linalg.inv(PAD_IN_TCP)), duration_s=duration_s)
+    goal = PoseGoal(tcp_to_world=NDArray.of(pad), duration_s=duration_s, frame=SUCTION.name)
     return call(session, keys.arm_skill("move_pose"), goal, ArmReply, timeout_s=120)
 
 

@@ -198,6 +198,39 @@ class Chain:
         return tip, jac[:, columns]
 
 
+def fixed_offset(path: str | Path, frame: str, link: str) -> np.ndarray:
+    """The pose (4x4) of ``link`` in ``frame``'s frame when only fixed joints join them (e.g.
+    a tool's frames on one wrist: the TCP and a suction pad); a ValueError names the joint
+    that moves between them, or says they are not in one tree."""
+    tree = ET.parse(str(path)).getroot()
+    by_child = {j.find("child").get("link"): j for j in tree.iter("joint")}
+    links = {el.get("name") for el in tree.iter("link")}
+    for name in (frame, link):
+        if name not in links:
+            raise ValueError(f"{path}: no link {name!r}")
+
+    def ancestry(name: str) -> list[str]:
+        out = [name]
+        while out[-1] in by_child:
+            out.append(by_child[out[-1]].find("parent").get("link"))
+        return out
+
+    up_frame, up_link = ancestry(frame), ancestry(link)
+    common = next((n for n in up_frame if n in set(up_link)), None)
+    if common is None:
+        raise ValueError(f"{path}: {frame!r} and {link!r} are not in one tree")
+    for up in (up_frame, up_link):
+        for child in up[: up.index(common)]:
+            if by_child[child].get("type") != "fixed":
+                raise ValueError(
+                    f"{path}: joint {by_child[child].get('name')!r} moves {link!r} relative"
+                    f" to {frame!r} (only fixed joints may join them)"
+                )
+    to_frame, _ = Chain.from_urdf(path, common, frame, []).fk({})
+    to_link, _ = Chain.from_urdf(path, common, link, []).fk({})
+    return np.linalg.inv(to_frame) @ to_link
+
+
 class _JointFrames(Mapping[str, tuple[np.ndarray, np.ndarray]]):
     """Per movable joint, its axis and its origin (before the joint moves) in the root frame."""
 

@@ -9,15 +9,31 @@ import msgspec
 from services.bus.codec import Message, NDArray, check_finite, check_transforms, register
 from services.robots.description import EffectorKind
 
+MAX_FRAME_CHARS = 64
+
+
+def _check_frame(frame: str | None) -> None:
+    if frame is not None and not (
+        isinstance(frame, str) and 0 < len(frame) <= MAX_FRAME_CHARS and frame.isprintable()
+    ):
+        raise ValueError(
+            f"frame must be an effector's name (1 to {MAX_FRAME_CHARS} printable characters)"
+            f" or None, got {frame!r}"
+        )
+
 
 @register
 class PoseGoal(Message):
-    """Move the gripper TCP (``gripper_link``) to a world pose, as one joint-space segment."""
+    """Move the arm's TCP (the description's ``tcp_link``) to a world pose, as one
+    joint-space segment; with ``frame``, the named end effector's frame instead (its name in
+    the robot description: ``gripper`` its TCP, ``suction`` its pad: the pad face's centre,
+    x its outward normal)."""
 
     tcp_to_world: NDArray  # float64 [4, 4]
     duration_s: float = 2.0
     torso_m: float | None = None  # fix the torso lift here for the solve (None: keep it)
     relative_to_base: bool = False  # the pose in the base's frame: see PathGoal
+    frame: str | None = None  # an effector whose frame the pose is of (None: the TCP)
 
     def __post_init__(self) -> None:
         if self.tcp_to_world.shape != (4, 4) or self.tcp_to_world.dtype != "float64":
@@ -26,6 +42,7 @@ class PoseGoal(Message):
         if not (0.0 < self.duration_s <= 30.0):
             raise ValueError(f"duration_s must be in (0, 30], got {self.duration_s}")
         check_finite("torso_m", self.torso_m)
+        _check_frame(self.frame)
 
 
 # The longest path goal: 15 m of the 3 cm steps the motions use (the tidy-up's longest, the
@@ -35,9 +52,10 @@ MAX_PATH_POSES = 500
 
 @register
 class PathGoal(Message):
-    """Move the TCP through world poses in order, as one motion: IK per pose (each seeded
-    with the one before), one joint trajectory through all of them, at rest only at the end.
-    Short steps between the poses keep the TCP near the straight line between them."""
+    """Move the TCP (or ``frame``'s: see PoseGoal) through world poses in order, as one
+    motion: IK per pose (each seeded with the one before), one joint trajectory through all
+    of them, at rest only at the end. Short steps between the poses keep the TCP near the
+    straight line between them."""
 
     tcp_to_world: NDArray  # float64 [K, 4, 4]
     duration_s: float = 2.0
@@ -50,6 +68,7 @@ class PathGoal(Message):
     # solved); reaching them is checked in the base's frame at the end, so the base may drive
     # meanwhile (the hand then moves with it).
     relative_to_base: bool = False
+    frame: str | None = None  # an effector whose frame the poses are of (None: the TCP)
 
     def __post_init__(self) -> None:
         shape = tuple(self.tcp_to_world.shape)
@@ -66,6 +85,7 @@ class PathGoal(Message):
         if not (0.0 < self.duration_s <= 60.0):
             raise ValueError(f"duration_s must be in (0, 60], got {self.duration_s}")
         check_finite("torso_m", self.torso_m)
+        _check_frame(self.frame)
 
 
 class EffectorAction(enum.Enum):

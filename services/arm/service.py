@@ -6,7 +6,8 @@ base joints in the joint state. Skills are queryables answered one at a time on 
 service's own worker thread (a move waits for the joints to settle, so it must not block
 Zenoh's callback threads):
 
-- ``arm/move_pose``: PoseGoal -> ArmReply
+- ``arm/move_pose``: PoseGoal -> ArmReply (the TCP's pose, or with ``frame`` an effector's:
+  a suction pad's, resolved from the URDF)
 - ``arm/move_path``: PathGoal -> ArmReply (through several poses in one motion; a joint jump
   between neighbouring IK solutions is refused)
 - ``arm/effector``: EffectorCommand -> ArmReply (its ``effector`` state: ``holding`` = a
@@ -32,7 +33,7 @@ import numpy as np
 
 from services.arm import urscript
 from services.arm.ik import DlsSolver, IKSolver, PathFailure, reconfiguration, solve_path
-from services.arm.kinematics import Chain
+from services.arm.kinematics import Chain, fixed_offset
 from services.arm.messages import (
     ArmReply,
     EffectorAction,
@@ -97,9 +98,11 @@ class ArmService(Service):
     ) -> None:
         super().__init__("arm", **kwargs)
         self.model = model
+        self._urdf = model.urdf_path()
         self.chain = Chain.from_urdf(
-            model.urdf_path(), model.root_link, model.tcp_link, list(model.arm_joints)
+            self._urdf, model.root_link, model.tcp_link, list(model.arm_joints)
         )
+        self._frames: dict[str, np.ndarray] = {}  # per frame link: its pose in the TCP frame
         self.solver = make_solver(model, self.chain)
         self.settle_tol = settle_tol  # rad for revolute joints, m for the torso
         # Not at the targets but moved less than still_tol over still_window_s of sim time:
@@ -266,8 +269,26 @@ class ArmService(Service):
             duration_s=goal.duration_s,
             torso_m=goal.torso_m,
             relative_to_base=goal.relative_to_base,
+            frame=goal.frame,
         )
         return self.move_path(path)
+
+    def frame_in_tcp(self, frame: str | None) -> np.ndarray | None:
+        """The pose (4x4) in the TCP's frame of the frame of the effector named ``frame``
+        (from the URDF: the links are bolted together), None for the TCP itself; a robot
+        without that effector, or one whose frame moves relative to the TCP, is refused."""
+        if frame is None:
+            return None
+        try:
+            link = self.model.frame_link(frame)
+        except KeyError as exc:
+            raise RpcError("bad_request", f"frame {frame!r}: {exc.args[0]}") from None
+        if link not in self._frames:
+            try:
+                self._frames[link] = fixed_offset(self._urdf, self.model.tcp_link, link)
+            except ValueError as exc:
+                raise RpcError("unsupported", f"frame {frame!r}: {exc}") from None
+        return self._frames[link]
 
     def move_path(self, goal: PathGoal) -> ArmReply:
         q = self.joints()
@@ -280,6 +301,10 @@ class ArmService(Service):
         poses = goal.tcp_to_world.numpy()
         if goal.relative_to_base:
             poses = base @ poses
+        frame_goal = poses  # (of the goal's frame; ``poses`` are the TCP's from here)
+        offset = self.frame_in_tcp(goal.frame)
+        if offset is not None:
+            poses = poses @ np.linalg.inv(offset)
         self._moves += 1
         solved = self._solve_path(poses, q)
         if isinstance(solved, ArmReply) and goal.branch_from_end and len(poses) > 1:
@@ -315,7 +340,9 @@ class ArmService(Service):
         tip, _ = self.chain.fk(q)
         if goal.relative_to_base:  # (where the base is now: it may have driven meanwhile)
             tip = base @ np.linalg.inv(self.model.base_to_world(q)) @ tip
-        err = float(np.linalg.norm(tip[:3, 3] - poses[-1][:3, 3]))
+        if offset is not None:
+            tip = tip @ offset
+        err = float(np.linalg.norm(tip[:3, 3] - frame_goal[-1][:3, 3]))
         ok = err < 0.01
         if not ok:
             self._failures += 1

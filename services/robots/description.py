@@ -119,10 +119,17 @@ class EndEffector:
     def joints(self) -> tuple[str, ...]:
         return ()
 
+    @property
+    def frame_link(self) -> str | None:
+        """The link whose frame a pose goal for this effector moves (None: it has none)."""
+        return None
+
 
 @dataclass(kw_only=True, frozen=True)
 class ParallelGripper(EndEffector):
     kind: EffectorKind = field(init=False, default=EffectorKind.PARALLEL_GRIPPER)
+    # Its TCP: a link between the finger pads (x along the approach, y the closing axis).
+    tcp_link: str | None = None
     finger_joints: tuple[str, ...]
     finger_offset_m: float  # gap contributed per finger at joint = 0 (pad face to TCP plane)
     max_opening_m: float  # the widest gap it opens to
@@ -150,6 +157,10 @@ class ParallelGripper(EndEffector):
     @property
     def joints(self) -> tuple[str, ...]:
         return self.finger_joints
+
+    @property
+    def frame_link(self) -> str | None:
+        return self.tcp_link
 
     def opening(self, q: dict[str, float]) -> float:
         """Gap between the finger pads (m)."""
@@ -185,6 +196,10 @@ class SuctionCup(EndEffector):
             raise ValueError(
                 f"suction cup {self.name!r}: need 0 < hold_vacuum_kpa <= max_vacuum_kpa"
             )
+
+    @property
+    def frame_link(self) -> str | None:
+        return self.pad_link
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -268,6 +283,15 @@ class RobotDescription:
         raise KeyError(
             f"{self.name} has no effector {name!r} (has {[e.name for e in self.effectors]})"
         )
+
+    def frame_link(self, effector: str) -> str:
+        """The link a pose goal given in ``effector``'s frame moves (a gripper's TCP, a
+        suction cup's pad); a KeyError says the robot has no such effector, or no frame
+        for it."""
+        link = self.effector(effector).frame_link
+        if link is None:
+            raise KeyError(f"{self.name}'s effector {effector!r} has no frame link")
+        return link
 
     @property
     def suction_cup(self) -> SuctionCup:

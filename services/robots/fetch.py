@@ -35,6 +35,7 @@ _STOW = {
 
 GRIPPER = ParallelGripper(
     name="gripper",
+    tcp_link="gripper_link",
     finger_joints=("r_gripper_finger_joint", "l_gripper_finger_joint"),
     # At joint 0 each pad's inner face lies 0.3 mm past the TCP plane (finger mesh, URDF
     # origin +-15.4 mm): the gap is the sum of the two joints minus 0.6 mm.

@@ -46,6 +46,7 @@ _READY = dict(zip(ARM_JOINTS, (0.0, -1.2, 1.6, -1.97, -math.pi / 2, 0.0), strict
 
 GRIPPER = ParallelGripper(
     name="gripper",
+    tcp_link="gripper_tcp_link",
     finger_joints=("left_finger_joint", "right_finger_joint"),
     finger_offset_m=compose.FINGER_GAP_AT_ZERO_M,  # the pads 2 mm apart at joint 0
     max_opening_m=2 * compose.FINGER_STROKE_M,  # 85 mm

@@ -199,14 +199,17 @@ class RobotClient:
         duration_s: float = 2.0,
         torso_m: float | None = None,
         relative_to_base: bool = False,
+        frame: str | None = None,
     ) -> ArmReply:
-        """The TCP to a pose (world; ``relative_to_base``: in the base's frame, the base free
-        to drive meanwhile), as one joint-space move (the arm service's ``move_pose``)."""
+        """The TCP (``frame``: that end effector's frame, e.g. the suction pad's) to a pose
+        (world; ``relative_to_base``: in the base's frame, the base free to drive meanwhile),
+        as one joint-space move (the arm service's ``move_pose``)."""
         goal = PoseGoal(
             tcp_to_world=NDArray.of(np.asarray(tcp_to_world, np.float64)),
             duration_s=duration_s,
             torso_m=torso_m,
             relative_to_base=relative_to_base,
+            frame=frame,
         )
         return self.call("arm", keys.arm_skill("move_pose", self.robot), goal, ArmReply, 240.0)
 
@@ -217,13 +220,16 @@ class RobotClient:
         duration_s: float = 2.0,
         torso_m: float | None = None,
         branch_from_end: bool = False,
+        frame: str | None = None,
     ) -> ArmReply:
-        """Through the TCP poses in order, one motion (the arm service's ``move_path``)."""
+        """Through the TCP poses (``frame``: of that end effector's frame) in order, one
+        motion (the arm service's ``move_path``)."""
         goal = PathGoal(
             tcp_to_world=NDArray.of(np.asarray(poses, np.float64).reshape(-1, 4, 4)),
             duration_s=duration_s,
             torso_m=torso_m,
             branch_from_end=branch_from_end,
+            frame=frame,
         )
         return self.call("arm", keys.arm_skill("move_path", self.robot), goal, ArmReply, 240.0)
 

@@ -296,6 +296,37 @@ def test_a_urscript_program_moves_the_arm_and_reports_where_the_tcp_ended(arm) -
     assert second.messages and second.messages[0].startswith("at p[")
 
 
+def test_after_set_tcp_a_programs_poses_are_the_suction_pads(arm) -> None:
+    """set_tcp(the pad's pose in the flange's frame), as on a UR: get_actual_tcp_pose reads
+    the pad, and movel takes the pad 5 cm straight down."""
+    from services.arm.kinematics import fixed_offset
+    from services.arm.urscript import Pose
+
+    host, session = arm
+    links = host.world.robot.links
+    offset = Pose.from_matrix(fixed_offset(UR5E.urdf_path(), "ur_tool0", UR5E.suction_cup.pad_link))
+
+    def pad_in_base() -> np.ndarray:
+        return np.linalg.inv(_pose(links["ur_base"])) @ _pose(links[UR5E.suction_cup.pad_link])
+
+    _still_q(session)
+    before = pad_in_base()
+    program = (
+        "def pad_down():\n"
+        f"  set_tcp({offset.to_script()})\n"
+        "  p0 = get_actual_tcp_pose()\n"
+        "  movel(pose_add(p0, p[0, 0, -0.05, 0, 0, 0]), a=0.5, v=0.1)\n"
+        "end\n"
+    )
+    reply = _script(session, program)
+    assert reply.ok, reply.error
+    np.testing.assert_allclose(reply.final_tcp_pose[:3], before[:3, 3] - [0, 0, 0.05], atol=0.005)
+    _still_q(session)
+    after = pad_in_base()
+    np.testing.assert_allclose(after[:3, 3], reply.final_tcp_pose[:3], atol=0.003)
+    assert np.degrees(np.arccos(np.clip(after[:3, 0] @ before[:3, 0], -1, 1))) < 1.0
+
+
 def test_a_urscript_syntax_error_reports_its_line_and_nothing_moves(arm) -> None:
     _, session = arm
     q0 = _still_q(session)

@@ -63,6 +63,13 @@ class FakeArm:
     def gripper(self, command: float | str) -> None:
         self.calls.append(("gripper", command))
 
+    def set_tcp(self, offset: Pose) -> None:
+        self.calls.append(("set_tcp", offset))
+        self.offset = offset
+
+    def tcp_offset(self) -> Pose:
+        return getattr(self, "offset", Pose(0, 0, 0, 0, 0, 0))
+
     def tcp_pose(self) -> Pose:
         return self.pose
 
@@ -202,6 +209,23 @@ textmsg(True)
     assert report.digital_outputs == {7: True} and report.tool_outputs == {1: True}
     assert report.gripper == ["open", "close", 0.05]
     assert report.messages == ["1.25[1, 2]", "True"]
+
+
+def test_set_tcp_is_sent_before_the_moves_after_it_and_read_back() -> None:
+    text = """\
+def pad():
+  textmsg(get_tcp_offset())
+  set_tcp(p[-0.09, 0, 0.11, 0, -0.7854, 0])
+  movel(p[0.4, 0, 0.3, 0, 3.1416, 0], a=0.5, v=0.1)
+  textmsg(get_tcp_offset())
+end
+"""
+    report, arm = _run(text)
+    assert report.ok, report.error
+    assert [c[0] for c in arm.calls] == ["set_tcp", "movel"]
+    assert arm.calls[0][1] == Pose(-0.09, 0, 0.11, 0, -0.7854, 0)
+    assert report.messages == ["p[0, 0, 0, 0, 0, 0]", "p[-0.09, 0, 0.11, 0, -0.7854, 0]"]
+    assert _error("set_tcp([0, 0, 0, 0, 0, 0])\n").line == 1  # a pose, not a joint vector
 
 
 def test_the_error_reads_file_line_column_message() -> None:

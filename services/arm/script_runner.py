@@ -1,14 +1,18 @@
 """URScript programs on the sim's arm: the :class:`~services.arm.urscript.Controller` the arm
 service runs a program against (``arm/script``).
 
-Frames as on a UR controller: a program's poses are the robot's TCP (the description's
-``tcp_link``) in the arm's base frame (``AnalyticIK.mount_link``, a UR's ``base``), which
-rides on the mobile base. Motions as on a UR: ``movej`` is one joint-space move (to a pose:
-to the IK solution nearest the current joints), ``movel`` a straight line of the TCP (IK per
-1 cm step, one trajectory); their time from ``t`` when given, else from the speed and the
-acceleration as a trapezoid (the longest joint's, or the line's length and turn), never
-faster than the joints' speed limits. ``sleep`` waits sim time. ``set_tool_digital_out``
-switches the tool output (a suction cup's vacuum); ``rq_*`` drive the gripper.
+Frames as on a UR controller: a program's poses are the robot's TCP in the arm's base frame
+(``AnalyticIK.mount_link``, a UR's ``base``), which rides on the mobile base. The TCP is the
+description's ``tcp_link`` (the installation's, as it were) until ``set_tcp(p)`` sets it to
+``p`` in the flange's frame (``AnalyticIK.flange_link``, a UR's ``tool0``), for the rest of
+the program: moves and ``get_actual_tcp_pose`` are then of that point (a suction pad's face,
+say), and ``movel`` keeps it on the straight line. Motions as on a UR: ``movej`` is one
+joint-space move (to a pose: to the IK solution nearest the current joints), ``movel`` a
+straight line of the TCP (IK per 1 cm step, one trajectory); their time from ``t`` when
+given, else from the speed and the acceleration as a trapezoid (the longest joint's, or the
+line's length and turn), never faster than the joints' speed limits. ``sleep`` waits sim
+time. ``set_tool_digital_out`` switches the tool output (a suction cup's vacuum); ``rq_*``
+drive the gripper.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ if TYPE_CHECKING:
 
 LINE_STEP_M = 0.01
 LINE_STEP_RAD = 0.05
+MAX_TCP_OFFSET_M = 1.0  # a set_tcp farther from the flange is refused (no tool is that long)
 
 
 def trapezoid_s(distance: float, v: float, a: float) -> float:
@@ -51,6 +56,8 @@ class SimArmController:
         if ik is None:
             raise RpcError("unsupported", f"{arm.model.name} takes no URScript (not a UR arm)")
         self.mount = arm.solver.mount  # root -> the UR's base frame (the base joints move it)
+        self._flange_to_tcp = arm.solver.flange_to_tcp  # the description's tcp_link
+        self._tcp = np.eye(4)  # the program's TCP in tcp_link's frame (set_tcp changes it)
 
     # --- frames ------------------------------------------------------------------------
     def _mount(self, q: dict[str, float]) -> np.ndarray:
@@ -60,10 +67,25 @@ class SimArmController:
     def _world(self, pose: Pose, q: dict[str, float]) -> np.ndarray:
         return self._mount(q) @ pose.to_matrix()
 
+    def _tcp_link(self, tcp: np.ndarray) -> np.ndarray:
+        """The pose of the description's tcp_link that puts the program's TCP at ``tcp``."""
+        return tcp @ np.linalg.inv(self._tcp)
+
     def tcp_pose(self) -> Pose:
         q = self.arm.joints()
         tcp, _ = self.arm.chain.fk(q)
-        return Pose.from_matrix(np.linalg.inv(self._mount(q)) @ tcp)
+        return Pose.from_matrix(np.linalg.inv(self._mount(q)) @ tcp @ self._tcp)
+
+    def set_tcp(self, offset: Pose) -> None:
+        far = math.dist((offset.x, offset.y, offset.z), (0.0, 0.0, 0.0))
+        if far > MAX_TCP_OFFSET_M:
+            raise ControllerError(
+                f"set_tcp: {far:.2f} m from the flange is beyond {MAX_TCP_OFFSET_M} m"
+            )
+        self._tcp = np.linalg.inv(self._flange_to_tcp) @ offset.to_matrix()
+
+    def tcp_offset(self) -> Pose:
+        return Pose.from_matrix(self._flange_to_tcp @ self._tcp)
 
     def joint_positions(self) -> list[float]:
         q = self.arm.joints()
@@ -73,7 +95,7 @@ class SimArmController:
     def movej(self, q: list[float] | Pose, a: float, v: float, t: float) -> None:
         now = self.arm.joints()
         if isinstance(q, Pose):
-            solved = self.arm.solver.solve(self._world(q, now), now)
+            solved = self.arm.solver.solve(self._tcp_link(self._world(q, now)), now)
             if not solved.ok:
                 raise ControllerError(f"movej: no IK solution for {q.to_script()}: {solved.reason}")
             target = {n: solved.q[n] for n in self.arm.model.arm_joints}
@@ -92,6 +114,7 @@ class SimArmController:
     def movel(self, pose: Pose, a: float, v: float, t: float) -> None:
         q = self.arm.joints()
         start, _ = self.arm.chain.fk(q)
+        start = start @ self._tcp
         goal = self._world(pose, q)
         length = float(np.linalg.norm(goal[:3, 3] - start[:3, 3]))
         turn = float(
@@ -106,7 +129,10 @@ class SimArmController:
         # A turn in place at the tool's speed over the pad radius-ish lever of 0.1 m.
         duration = t if t > 0 else trapezoid_s(max(length, 0.1 * turn), v, a)
         reply = self.arm.move_path(
-            PathGoal(tcp_to_world=NDArray.of(poses), duration_s=min(max(duration, 0.05), 60.0))
+            PathGoal(
+                tcp_to_world=NDArray.of(self._tcp_link(poses)),
+                duration_s=min(max(duration, 0.05), 60.0),
+            )
         )
         if not reply.ok:
             raise ControllerError(f"movel to {pose.to_script()}: {reply.reason}")

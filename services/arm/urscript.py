@@ -28,6 +28,10 @@ The subset (one statement per line, ``#`` comments, indentation free)::
                                                 (Robotiq's URCap rq_move takes 0..255)
     pose_trans(p_from, p_from_to)               T(p_from) T(p_from_to): a pose in a frame
     pose_add(p_1, p_2)                          positions added, rotations R1 R2 (UR)
+    set_tcp(pose)                               the TCP from here on: its pose in the tool
+                                                flange's frame (UR's tool0); the program's
+                                                poses (moves, reads) are of it from then on
+    get_tcp_offset()                            the TCP's pose in the flange's frame
     get_actual_tcp_pose()  get_actual_joint_positions()
     textmsg(s1, s2="")                          a message into the report
 
@@ -158,6 +162,8 @@ class Controller(Protocol):
     def set_tool_digital_out(self, n: int, on: bool) -> None: ...
     def set_digital_out(self, n: int, on: bool) -> None: ...
     def gripper(self, command: float | Literal["open", "close"]) -> None: ...
+    def set_tcp(self, offset: Pose) -> None: ...
+    def tcp_offset(self) -> Pose: ...
     def tcp_pose(self) -> Pose: ...
     def joint_positions(self) -> list[float]: ...
 
@@ -359,6 +365,15 @@ class _Run:
 
     def _pose_add(self, c: Call, args: dict[str, Value]) -> Pose:
         return pose_add(args["p_1"], args["p_2"])
+
+    def _set_tcp(self, c: Call, args: dict[str, Value]) -> None:
+        self.control(c, self.controller.set_tcp, args["pose"])
+
+    def _get_tcp_offset(self, c: Call, args: dict[str, Value]) -> Pose:
+        pose = self.control(c, self.controller.tcp_offset)
+        if not isinstance(pose, Pose):
+            raise self.error(f"{c.name}: the controller gave {type(pose).__name__}, not a Pose", c)
+        return pose
 
     def _get_actual_tcp_pose(self, c: Call, args: dict[str, Value]) -> Pose:
         pose = self.control(c, self.controller.tcp_pose)

@@ -166,6 +166,8 @@ BUILTINS: dict[str, Builtin] = {
         _fn("rq_move", NOTHING, _number("width", "m", _not_negative)),
         _fn("pose_trans", POSE, _pose("p_from"), _pose("p_from_to")),
         _fn("pose_add", POSE, _pose("p_1"), _pose("p_2")),
+        _fn("set_tcp", NOTHING, _pose("pose")),
+        _fn("get_tcp_offset", POSE),
         _fn("get_actual_tcp_pose", POSE),
         _fn("get_actual_joint_positions", JOINTS),
         _fn("textmsg", NOTHING, Param("s1", "a value", None), Param("s2", "a value", None, "")),

@@ -15,6 +15,7 @@ from services.common.yamlio import ConfigError
 from services.sim.fixtures import handle_center_m
 from services.sim.truth import world_truth
 from services.sim.world import World, build_world, settle
+from services.world.shelf import handle_in_world, slide_out_direction
 from services.world.spec import load_scene
 
 
@@ -73,6 +74,25 @@ def test_a_pulled_board_stays_out_and_pushes_back() -> None:
     _steps(world, 0.2)
     assert shelf.slide_m()[0] < 0.003
     assert world_truth(world, 0.0).furniture[0].slide_m == pytest.approx(shelf.slide_m())
+
+
+def test_the_maps_handle_is_where_the_sims_bar_is_in_and_out() -> None:
+    """services/world/shelf.py (what a robot's task reads from the scene file) against the
+    built boards: the bar's middle per tier, and along the slide when a board is out."""
+    world = _store()
+    shelf = world.furniture["shelf"]
+    out = slide_out_direction(shelf.spec)
+    np.testing.assert_allclose(out, rot_z(shelf.yaw_rad) @ [0.0, -1.0, 0.0], atol=1e-12)
+    _move_board(world, 2, 0.15)
+    _steps(world, 0.2)
+    for tier, link in enumerate(shelf.board_links()):
+        bar = (link.entity_pose * sapien.Pose(handle_center_m(shelf.spec))).p
+        expected = handle_in_world(shelf.spec, tier, shelf.slide_m()[tier])
+        np.testing.assert_allclose(bar, expected, atol=1e-4)
+    with pytest.raises(ValueError, match="tiers 0 to 2"):
+        handle_in_world(shelf.spec, 3)
+    with pytest.raises(ValueError, match="no sliding boards"):
+        handle_in_world(world.furniture["side_table"].spec, 0)
 
 
 def test_the_products_on_a_board_come_out_with_it() -> None:

@@ -16,12 +16,13 @@ import numpy as np
 import sapien
 
 from services.common.geometry import matrix_to_quat_wxyz, rot_z
+from services.world.shelf import SHELF_SIDE_M, board_half_m, handle_center_m
 from services.world.spec import Furniture, FurnitureKind, SlidingSpec
 from services.world.trays import TraySize
 
+__all__ = ["handle_center_m"]  # (the handle's geometry: services/world/shelf.py)
+
 TRAY_FLOOR_M = 0.008
-SHELF_SIDE_M = 0.02  # a shelf's side and back panels
-BOARD_GAP_M = 0.003  # a sliding board's clearance to the side and back panels
 # A prismatic joint slides along its frame's x axis; a shelf's boards slide out along -y.
 _SLIDE_AXIS = sapien.Pose(q=matrix_to_quat_wxyz(rot_z(-math.pi / 2)))
 
@@ -161,14 +162,13 @@ def _board_parts(f: Furniture) -> list[tuple[tuple, tuple, tuple]]:
     """A sliding board's boxes (center, half size, colour) in its frame (its centre): the
     board, clear of the side and back panels by BOARD_GAP_M, and its handle, a bar along the
     front edge on a post at each end."""
-    w, d, _ = f.size_m
     t, handle = f.board_thickness_m, f.sliding.handle
-    hx, hy = w / 2 - SHELF_SIDE_M - BOARD_GAP_M, d / 2 - SHELF_SIDE_M / 2 - BOARD_GAP_M
+    hx, hy = board_half_m(f)
     bar, post = handle.bar_m / 2, (handle.standoff_m - handle.bar_m) / 2
     dark = (0.25, 0.25, 0.27)
     return [
         ((0.0, 0.0, 0.0), (hx, hy, t / 2), f.color),
-        ((0.0, -hy - handle.standoff_m + bar, 0.0), (handle.width_m / 2, bar, bar), dark),
+        (tuple(handle_center_m(f)), (handle.width_m / 2, bar, bar), dark),
         *(
             ((sx * (handle.width_m / 2 - bar), -hy - post, 0.0), (bar, post, bar), dark)
             for sx in (-1, 1)
@@ -210,11 +210,6 @@ def _build_sliding_boards(
         joint.set_friction(sliding.friction)
         joint.set_drive_properties(0.0, sliding.damping_n_s_m)
     return boards
-
-
-def handle_center_m(f: Furniture) -> np.ndarray:
-    """The middle of a sliding board's handle bar, in the board's frame."""
-    return np.asarray(_board_parts(f)[1][0], float)
 
 
 def _bin_boxes(w, d, h, wall, floor):

@@ -53,7 +53,11 @@ class RobotClient:
         self.session = session
         self.robot = robot
         self.model = model
-        self.head = Chain.from_urdf(model.urdf_path(), model.root_link, model.head_camera_link, [])
+        self.head = (  # (None: a robot without a head, the UR5e)
+            Chain.from_urdf(model.urdf_path(), model.root_link, model.head_camera_link, [])
+            if model.head_camera_link is not None
+            else None
+        )
         self._state: JointState | None = None
         self._cv = threading.Condition()
         # Set by the orchestrator service: a reason to stop (a lost service), checked by
@@ -168,6 +172,8 @@ class RobotClient:
 
     def head_angles_for(self, target_m: np.ndarray, q: dict[str, float]) -> dict[str, float]:
         """Pan and tilt that put ``target_m`` on the head camera's optical axis (URDF FK)."""
+        if self.head is None or len(self.model.head_joints) != 2:
+            raise StepFailed(f"{self.model.name} has no pan/tilt head")
         q = dict(q)
         pan, tilt = self.model.head_joints
         for _ in range(6):  # the camera sits off the pan/tilt axes: fixed-point steps

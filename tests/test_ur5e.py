@@ -320,11 +320,14 @@ def test_after_set_tcp_a_programs_poses_are_the_suction_pads(arm) -> None:
     )
     reply = _script(session, program)
     assert reply.ok, reply.error
+    # Within the arm service's settle tolerance (5 mrad per joint: a few mm at the hand).
     np.testing.assert_allclose(reply.final_tcp_pose[:3], before[:3, 3] - [0, 0, 0.05], atol=0.005)
     _still_q(session)
     after = pad_in_base()
-    np.testing.assert_allclose(after[:3, 3], reply.final_tcp_pose[:3], atol=0.003)
     assert np.degrees(np.arccos(np.clip(after[:3, 0] @ before[:3, 0], -1, 1))) < 1.0
+    # At rest, the program's TCP is SAPIEN's pad link.
+    read = _script(session, f"set_tcp({offset.to_script()})\n")
+    np.testing.assert_allclose(Pose(*read.final_tcp_pose).to_matrix(), after, atol=1e-3)
 
 
 def test_a_urscript_syntax_error_reports_its_line_and_nothing_moves(arm) -> None:

@@ -21,7 +21,7 @@ from services.arm.ur_ik import UrAnalyticSolver
 from services.bus import keys
 from services.bus.codec import NDArray, encode
 from services.bus.messages import BaseGoal, next_command_id
-from services.bus.rpc import call
+from services.bus.rpc import RpcError, call
 from services.robots import by_name
 from services.robots.description import JointGroup
 from services.robots.ur5e import UR5E
@@ -196,6 +196,26 @@ def test_the_two_slider_gripper_lifts_a_box(arm) -> None:
     _effector(session, "gripper", EffectorAction.RELEASE)
 
 
+PAD_DOWN = TOP_DOWN  # the pad's outward normal (its frame's x) along -z
+
+
+def test_a_goal_in_the_suction_pads_frame_puts_the_pad_there(arm) -> None:
+    host, session = arm
+    pad = _top_down([0.45, -0.15, 0.35])
+    goal = PoseGoal(tcp_to_world=NDArray.of(pad), duration_s=2.0, frame="suction")
+    reply = call(session, keys.arm_skill("move_pose"), goal, ArmReply, timeout_s=120)
+    assert reply.ok and reply.position_error_m < 0.005, reply.reason
+    at = _pose(host.world.robot.links[UR5E.suction_cup.pad_link])  # SAPIEN's pad link
+    assert np.linalg.norm(at[:3, 3] - pad[:3, 3]) < 0.005
+    assert np.degrees(np.arccos(np.clip(at[:3, 0] @ [0, 0, -1], -1, 1))) < 1.0
+    tcp = _pose(host.world.robot.links[UR5E.tcp_link])
+    assert np.linalg.norm(tcp[:3, 3] - pad[:3, 3]) > 0.05  # (not the gripper's TCP)
+    with pytest.raises(RpcError) as err:
+        wrong = PoseGoal(tcp_to_world=NDArray.of(pad), frame="vacuum")
+        call(session, keys.arm_skill("move_pose"), wrong, ArmReply, timeout_s=60)
+    assert err.value.code == "bad_request" and "no effector 'vacuum'" in err.value.message
+
+
 def test_the_suction_valve_is_switched_on_and_off(arm) -> None:
     host, session = arm
     on = _effector(session, "suction", EffectorAction.GRIP).effector
@@ -274,6 +294,40 @@ def test_a_urscript_program_moves_the_arm_and_reports_where_the_tcp_ended(arm) -
     # Within the arm service's settle tolerance (5 mrad per joint: a few mm at the hand).
     np.testing.assert_allclose(second.final_tcp_pose[:3], [x, y, z - 0.05], atol=0.005)
     assert second.messages and second.messages[0].startswith("at p[")
+
+
+def test_after_set_tcp_a_programs_poses_are_the_suction_pads(arm) -> None:
+    """set_tcp(the pad's pose in the flange's frame), as on a UR: get_actual_tcp_pose reads
+    the pad, and movel takes the pad 5 cm straight down."""
+    from services.arm.kinematics import fixed_offset
+    from services.arm.urscript import Pose
+
+    host, session = arm
+    links = host.world.robot.links
+    offset = Pose.from_matrix(fixed_offset(UR5E.urdf_path(), "ur_tool0", UR5E.suction_cup.pad_link))
+
+    def pad_in_base() -> np.ndarray:
+        return np.linalg.inv(_pose(links["ur_base"])) @ _pose(links[UR5E.suction_cup.pad_link])
+
+    _still_q(session)
+    before = pad_in_base()
+    program = (
+        "def pad_down():\n"
+        f"  set_tcp({offset.to_script()})\n"
+        "  p0 = get_actual_tcp_pose()\n"
+        "  movel(pose_add(p0, p[0, 0, -0.05, 0, 0, 0]), a=0.5, v=0.1)\n"
+        "end\n"
+    )
+    reply = _script(session, program)
+    assert reply.ok, reply.error
+    # Within the arm service's settle tolerance (5 mrad per joint: a few mm at the hand).
+    np.testing.assert_allclose(reply.final_tcp_pose[:3], before[:3, 3] - [0, 0, 0.05], atol=0.005)
+    _still_q(session)
+    after = pad_in_base()
+    assert np.degrees(np.arccos(np.clip(after[:3, 0] @ before[:3, 0], -1, 1))) < 1.0
+    # At rest, the program's TCP is SAPIEN's pad link.
+    read = _script(session, f"set_tcp({offset.to_script()})\n")
+    np.testing.assert_allclose(Pose(*read.final_tcp_pose).to_matrix(), after, atol=1e-3)
 
 
 def test_a_urscript_syntax_error_reports_its_line_and_nothing_moves(arm) -> None:

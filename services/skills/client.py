@@ -60,7 +60,11 @@ class RobotClient:
         self.session = session
         self.robot = robot
         self.model = model
-        self.head = Chain.from_urdf(model.urdf_path(), model.root_link, model.head_camera_link, [])
+        self.head = (  # (None: a robot without a head, the UR5e)
+            Chain.from_urdf(model.urdf_path(), model.root_link, model.head_camera_link, [])
+            if model.head_camera_link is not None
+            else None
+        )
         self._state: JointState | None = None
         self._cv = threading.Condition()
         # Set by the orchestrator service: a reason to stop (a lost service), checked by
@@ -175,6 +179,8 @@ class RobotClient:
 
     def head_angles_for(self, target_m: np.ndarray, q: dict[str, float]) -> dict[str, float]:
         """Pan and tilt that put ``target_m`` on the head camera's optical axis (URDF FK)."""
+        if self.head is None or len(self.model.head_joints) != 2:
+            raise StepFailed(f"{self.model.name} has no pan/tilt head")
         q = dict(q)
         pan, tilt = self.model.head_joints
         for _ in range(6):  # the camera sits off the pan/tilt axes: fixed-point steps
@@ -206,14 +212,17 @@ class RobotClient:
         duration_s: float = 2.0,
         torso_m: float | None = None,
         relative_to_base: bool = False,
+        frame: str | None = None,
     ) -> ArmReply:
-        """The TCP to a pose (world; ``relative_to_base``: in the base's frame, the base free
-        to drive meanwhile), as one joint-space move (the arm service's ``move_pose``)."""
+        """The TCP (``frame``: that end effector's frame, e.g. the suction pad's) to a pose
+        (world; ``relative_to_base``: in the base's frame, the base free to drive meanwhile),
+        as one joint-space move (the arm service's ``move_pose``)."""
         goal = PoseGoal(
             tcp_to_world=NDArray.of(np.asarray(tcp_to_world, np.float64)),
             duration_s=duration_s,
             torso_m=torso_m,
             relative_to_base=relative_to_base,
+            frame=frame,
         )
         return self.call("arm", keys.arm_skill("move_pose", self.robot), goal, ArmReply, 240.0)
 
@@ -224,13 +233,16 @@ class RobotClient:
         duration_s: float = 2.0,
         torso_m: float | None = None,
         branch_from_end: bool = False,
+        frame: str | None = None,
     ) -> ArmReply:
-        """Through the TCP poses in order, one motion (the arm service's ``move_path``)."""
+        """Through the TCP poses (``frame``: of that end effector's frame) in order, one
+        motion (the arm service's ``move_path``)."""
         goal = PathGoal(
             tcp_to_world=NDArray.of(np.asarray(poses, np.float64).reshape(-1, 4, 4)),
             duration_s=duration_s,
             torso_m=torso_m,
             branch_from_end=branch_from_end,
+            frame=frame,
         )
         return self.call("arm", keys.arm_skill("move_path", self.robot), goal, ArmReply, 240.0)
 

@@ -157,3 +157,24 @@ objects:
     markers:
       - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
       - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
+  # --- marker cards: the store paper's marker accuracy test (Table II) ---------------------
+  # A white block 40 x 10 x 40 mm standing on its edge, one marker on its front (-y): 4x4 6 mm, 6x6 6 mm
+  # and 6x6 8 mm, the paper's three candidates (`stowbot experiment markers`).
+  marker_card_4x4_6mm:
+    mass_kg: 0.030
+    parts:
+      - {shape: box, size_m: [0.040, 0.010, 0.040], color: [0.95, 0.95, 0.95]}
+    markers:
+      - {face: -y, dictionary: DICT_4X4_50, side_m: 0.006}
+  marker_card_6x6_6mm:
+    mass_kg: 0.030
+    parts:
+      - {shape: box, size_m: [0.040, 0.010, 0.040], color: [0.95, 0.95, 0.95]}
+    markers:
+      - {face: -y, dictionary: DICT_6X6_250, side_m: 0.006}
+  marker_card_6x6_8mm:
+    mass_kg: 0.030
+    parts:
+      - {shape: box, size_m: [0.040, 0.010, 0.040], color: [0.95, 0.95, 0.95]}
+    markers:
+      - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}

@@ -15,11 +15,11 @@ from services.perception.markers import (
     MarkerConfig,
     ProductMarker,
     Sighting,
-    _upright_choice,
+    choose_pose,
     detect,
     estimate_products,
+    expected_rotation,
     facing,
-    marker_poses,
     marker_to_camera,
     preprocess,
     refine_corners,
@@ -226,17 +226,39 @@ def test_edge_fitted_corners_lie_nearer_the_true_square_than_arucos() -> None:
     assert after < 0.75 * before, (before, after)
 
 
-def test_of_a_squares_two_poses_the_one_standing_the_product_upright_is_taken() -> None:
-    h = 0.004
-    corners = _project(SEEN, np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]]))
-    (a, err_a), (b, err_b) = marker_poses(corners, 0.008, K)
-    assert err_a <= err_b
-    # A front marker: the product's z is the marker's y. Whichever of the two poses puts it
-    # nearer the world's up wins when their reprojections are alike.
+def test_of_a_squares_two_poses_what_is_known_of_the_product_decides_when_they_fit_alike() -> None:
+    # A front marker (the product's z is the marker's y), the camera level looking along +y.
     marker = _marker("p", 0, _pose((90, 0, 0)))
-    camera_to_world = _pose((-90, 0, 0))  # the camera level, looking along world +y
-    chosen = _upright_choice([(a, err_a), (b, err_b)], marker, camera_to_world, MarkerConfig())
-    up = [(camera_to_world @ p @ np.linalg.inv(marker.in_object))[2, 2] for p in (a, b)]
-    assert chosen is (a, b)[int(np.argmax(up))]
+    camera_to_world = _pose((-90, 0, 0))
+    truth = _pose((0, 0, 5), (0.0, 0.6, 0.0))  # the product, turned 5 deg
+    in_camera = np.linalg.inv(camera_to_world) @ truth @ marker.in_object
+    # Its mirror pose: turned 60 deg the other way about the vertical, and one tipped 12 deg.
+    turned = np.linalg.inv(camera_to_world) @ (truth @ _pose((0, 0, -60))) @ marker.in_object
+    tipped = np.linalg.inv(camera_to_world) @ (truth @ _pose((12, 0, 0))) @ marker.in_object
+    config = MarkerConfig()
+    # The wrong one reprojects a little better: the shelf's front (the product faces -y) decides.
+    shelf = expected_rotation((0.0, -1.0))
+    assert (
+        choose_pose([(turned, 0.04), (in_camera, 0.05)], marker, camera_to_world, config, shelf)
+        is in_camera
+    )
+    # Without it, "upright" tells a tipped pose, not a turned one (reprojection decides that).
+    assert (
+        choose_pose([(tipped, 0.04), (in_camera, 0.05)], marker, camera_to_world, config)
+        is in_camera
+    )
+    assert (
+        choose_pose([(turned, 0.04), (in_camera, 0.05)], marker, camera_to_world, config) is turned
+    )
+    # Far apart in reprojection, the better one stands; ratio 1: always the better one.
+    assert (
+        choose_pose([(turned, 0.01), (in_camera, 0.5)], marker, camera_to_world, config, shelf)
+        is turned
+    )
     strict = MarkerConfig(ambiguity_ratio=1.0)
-    assert _upright_choice([(a, err_a), (b, err_b)], marker, camera_to_world, strict) is a
+    assert (
+        choose_pose([(turned, 0.04), (in_camera, 0.05)], marker, camera_to_world, strict, shelf)
+        is turned
+    )
+    with pytest.raises(ValueError, match="horizontal direction"):
+        expected_rotation((0.0, 0.0))

@@ -1,9 +1,8 @@
 """The perception service's ``markers`` query on the store: the UR5e's wrist camera, aimed at
 the middle tier from 0.55 m, gives the products there by their ArUco markers over a window of
 its frames (sim time), each within 3 mm of where the simulator has it; the products out of
-view are named missing with the reason. Orientation is checked against gross errors only
-(< 4 deg): from 2-3 frames of a level view, a product's yaw and pitch come out 0.3-3.3 deg off
-(a small marker seen nearly straight on has two poses that explain it almost equally)."""
+view are named missing with the reason; each within 2 deg of its true orientation, the
+shelf's front (from the map) telling apart the two poses a small marker's corners fit alike."""
 
 from __future__ import annotations
 
@@ -20,6 +19,7 @@ from services.bus.codec import encode
 from services.bus.latest import Latest
 from services.bus.messages import JointState, JointTargets
 from services.bus.rpc import call
+from services.common.geometry import rot_z
 from services.perception.messages import MarkersReply, MarkersRequest, ProductMarkers
 from services.perception.service import PerceptionService
 from services.robots.ur5e import UR5E
@@ -50,11 +50,14 @@ def test_the_wrist_camera_locates_the_middle_tiers_products_by_their_markers() -
         while 7 not in states.get().done_ids and time.monotonic() < deadline:
             time.sleep(0.1)
         assert 7 in states.get().done_ids, "the arm did not get there"
+        shelf = next(f for f in scene.furniture if f.name == "shelf")
+        front = rot_z(np.deg2rad(shelf.pose.yaw_deg)) @ np.array([0.0, -1.0, 0.0])
         req = MarkersRequest(
             products=[ProductMarkers.of(p) for p in table.products],
             camera="wrist",
             window_s=1.0,
             max_frames=3,
+            facing_xy=(float(front[0]), float(front[1])),  # the shelf's front, from the map
         )
         reply = call(session, keys.perception("markers"), req, MarkersReply, timeout_s=300)
         truth = {n: e.pose.to_transformation_matrix() for n, (_, e) in host.world.objects.items()}
@@ -67,7 +70,7 @@ def test_the_wrist_camera_locates_the_middle_tiers_products_by_their_markers() -
         error_mm = 1e3 * np.linalg.norm(pose[:3, 3] - truth[name][:3, 3])
         angle = Rotation.from_matrix(truth[name][:3, :3].T @ pose[:3, :3]).magnitude()
         assert error_mm < 3.0, (name, error_mm)
-        assert np.degrees(angle) < 4.0, (name, np.degrees(angle))
+        assert np.degrees(angle) < 2.0, (name, np.degrees(angle))
         assert p.kept >= 2 and p.sightings <= reply.frames
     # Every product is accounted for: located, or missing with the reason.
     assert set(located) | set(reply.missing) == {p.name for p in table.products}

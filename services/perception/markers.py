@@ -32,10 +32,11 @@ class MarkerConfig:
     dbscan_min_samples: int = 2  # paper: 2, so an isolated false detection is noise
     angle_sigmas: float = 2.0  # paper: mean +- 2 sigma
     refine_edges: bool = True  # corners from lines fitted to the border's edges (below)
-    # A square's PnP has two poses that explain its corners almost equally (the marker tilted
-    # one way or the other); when the second's reprojection error is within this factor of
-    # the first's, the one that stands the product upright is taken (products stand on
-    # shelves and in containers). 1: always the better reprojection.
+    # A small square's PnP has two poses that explain its corners almost equally (the marker
+    # tilted one way or the other about the line of sight: at 600 mm and 40 deg a 6 mm
+    # marker's two reproject within 0.05 px of each other, 80 deg apart). When the second's
+    # reprojection error is within this factor of the first's, what is known of the product
+    # decides (see :func:`choose_pose`). 1: always the better reprojection.
     ambiguity_ratio: float = 3.0
 
 
@@ -242,9 +243,13 @@ def sightings_in_frame(
     markers: Sequence[ProductMarker],
     config: MarkerConfig = MarkerConfig(),
     roi_px: tuple[int, int, int, int] | None = None,
+    expected: np.ndarray | None = None,
 ) -> FrameSightings:
-    """Every marker of ``markers`` found in one frame, posed in the world."""
-    gray = preprocess(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), config)
+    """Every marker of ``markers`` found in one frame, posed in the world; ``expected``: how
+    the products roughly stand (:func:`expected_rotation`), to tell a marker's two poses
+    apart."""
+    raw = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+    gray = preprocess(raw, config)
     by_key = {m.key: m for m in markers}
     out = FrameSightings()
     for det in detect(gray, sorted({m.dictionary for m in markers}), roi_px):
@@ -252,9 +257,13 @@ def sightings_in_frame(
         if marker is None:
             out.unknown.append(det)
             continue
-        corners = refine_corners(gray, det.corners_px) if config.refine_edges else det.corners_px
-        in_camera = _upright_choice(
-            marker_poses(corners, marker.side_m, intrinsics), marker, camera_to_world, config
+        corners = refine_corners(raw, det.corners_px) if config.refine_edges else det.corners_px
+        in_camera = choose_pose(
+            marker_poses(corners, marker.side_m, intrinsics),
+            marker,
+            camera_to_world,
+            config,
+            expected,
         )
         out.sightings.append(
             Sighting(
@@ -267,23 +276,45 @@ def sightings_in_frame(
     return out
 
 
-def _upright_choice(
+def expected_rotation(facing_xy: tuple[float, float]) -> np.ndarray:
+    """A product standing upright with its front (its frame's -y) facing the horizontal
+    world direction ``facing_xy`` (a shelf's front, say): its rotation in the world."""
+    f = np.array([facing_xy[0], facing_xy[1], 0.0])
+    if np.linalg.norm(f) < 1e-9:
+        raise ValueError("facing_xy must be a horizontal direction, not zero")
+    y = -f / np.linalg.norm(f)
+    z = np.array([0.0, 0.0, 1.0])
+    return np.column_stack([np.cross(y, z), y, z])
+
+
+def choose_pose(
     poses: list[tuple[np.ndarray, float]],
     marker: ProductMarker,
     camera_to_world: np.ndarray,
     config: MarkerConfig,
+    expected: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The better-reprojecting pose, unless the other is about as good: then the one that
-    stands the product more nearly upright (its z along the world's)."""
+    """Of a marker's two poses (the better reprojection first): the better one, unless the
+    other reprojects about as well (``ambiguity_ratio``); then the one that puts the product
+    nearer the ``expected`` rotation (how it stands on its shelf: upright, its front the
+    shelf's way), or without one, the one that stands it clearly more upright (its z nearer
+    the world's by :data:`UPRIGHT_MARGIN`; a turn about the vertical, which "upright"
+    cannot tell, is left to reprojection)."""
     best = poses[0][0]
     if len(poses) < 2 or poses[1][1] > config.ambiguity_ratio * max(poses[0][1], 1e-3):
         return best
     to_object = np.linalg.inv(marker.in_object)
+    products = [camera_to_world @ p @ to_object for p, _ in poses[:2]]
+    if expected is not None:
+        off = [Rotation.from_matrix(expected.T @ q[:3, :3]).magnitude() for q in products]
+        return poses[int(np.argmin(off))][0]
+    up = [float(q[2, 2]) for q in products]
+    return poses[1][0] if up[1] - up[0] > UPRIGHT_MARGIN else best
 
-    def up(pose: np.ndarray) -> float:
-        return float((camera_to_world @ pose @ to_object)[2, 2])
 
-    return max((p for p, _ in poses), key=up)
+# How much more upright (cosine of the product's z to the world's) the worse-reprojecting of
+# a marker's two poses must stand it to be taken: 0.01 is 8 deg of tilt near upright.
+UPRIGHT_MARGIN = 0.01
 
 
 def mean_rotation(rotations: np.ndarray) -> np.ndarray:

@@ -113,6 +113,10 @@ class MarkersRequest(Message):
     max_frames: int = 30
     # Look only here (column_min, row_min, column_max, row_max) of the frame.
     roi_px: tuple[int, int, int, int] | None = None
+    # The horizontal world direction the products' fronts face (a shelf's front, from the
+    # store's map): they stand upright that way, give or take, which tells apart the two
+    # poses a small marker's corners fit alike. None: upright only.
+    facing_xy: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if not self.products:
@@ -124,6 +128,10 @@ class MarkersRequest(Message):
         keys = [(m.dictionary, m.marker_id) for p in self.products for m in p.markers]
         if len(set(keys)) != len(keys):
             raise ValueError("products: a marker (dictionary, id) is given twice")
+        if self.facing_xy is not None and not (
+            np.isfinite(self.facing_xy).all() and np.hypot(*self.facing_xy) > 1e-6
+        ):
+            raise ValueError(f"facing_xy must be a finite non-zero direction, got {self.facing_xy}")
         if self.roi_px is not None:
             x0, y0, x1, y1 = self.roi_px
             if not (0 <= x0 < x1 and 0 <= y0 < y1):

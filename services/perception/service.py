@@ -21,7 +21,12 @@ from services.bus.messages import CaptureRequest, RGBDFrame
 from services.bus.rpc import RpcError, call
 from services.bus.service import Service
 from services.perception.config import MaskConfig, TrayConfig
-from services.perception.markers import ProductMarker, estimate_products, sightings_in_frame
+from services.perception.markers import (
+    ProductMarker,
+    estimate_products,
+    expected_rotation,
+    sightings_in_frame,
+)
 from services.perception.masks import object_mask
 from services.perception.messages import (
     LocatedProduct,
@@ -142,6 +147,7 @@ class PerceptionService(Service):
             for p in req.products
             for m in p.markers
         ]
+        expected = None if req.facing_xy is None else expected_rotation(req.facing_xy)
         sightings, stamps, ms, unknown = [], [], [], 0
         while len(stamps) < req.max_frames and (
             not stamps or stamps[-1] - stamps[0] < req.window_s
@@ -155,6 +161,7 @@ class PerceptionService(Service):
                 frame.stamp_s,
                 wanted,
                 roi_px=req.roi_px,
+                expected=expected,
             )
             ms.append((time.perf_counter() - t0) * 1e3)
             sightings += seen.sightings

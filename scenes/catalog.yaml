@@ -70,90 +70,104 @@ objects:
       - {shape: cylinder, radius_m: 0.040, height_m: 0.010, xyz_m: [0, 0, -0.0225], color: [0.30, 0.55, 0.85]}
       - {shape: cylinder, radius_m: 0.075, height_m: 0.012, xyz_m: [0, 0, 0.0215], color: [0.30, 0.55, 0.85]}
       - {shape: cylinder, radius_m: 0.058, height_m: 0.035, xyz_m: [0, 0, -0.002], color: [0.30, 0.55, 0.85]}
-  # --- store paper: convenience-store products with ArUco markers (6x6, 8 mm) ---------------
-  # Nine product types: three rice balls (the stock task's; one film, three fillings), a
-  # sandwich, a drink carton, a stick salad cup, a coleslaw tub, a lunch box and a pudding cup.
-  rice_ball:  # salmon
+  # --- store paper: convenience-store products, shaped as the real ones ------------------
+  # Nine product types: three rice balls (the stock task's; triangular film packs, three
+  # fillings), a sandwich wedge, a gable-top drink carton, a stick-salad cup, a coleslaw tub, a
+  # lunch box and a pudding cup. Sizes and masses of the real packs; friction of their outside
+  # (film, coated board, moulded plastic) on a shop's shelf; the front is -y (the marker faces
+  # the customer); ArUco markers of OpenCV's 6x6 and 4x4 dictionaries, 8 mm and 6 mm.
+  rice_ball:  # salmon: a rounded triangle 95 x 85 mm, 35 mm thick, standing on its flat side
     mass_kg: 0.110
-    friction: 0.8
+    friction: 0.5
     surface: film_over_soft_body
     parts:
-      - {shape: box, size_m: [0.095, 0.035, 0.085], color: [0.92, 0.92, 0.90]}
+      - {shape: prism, axis: y, length_m: 0.035, corner_radius_m: 0.012, profile_m: [[-0.0565, -0.0425], [0.0565, -0.0425], [0, 0.0545]], color: [0.95, 0.94, 0.90]}
+      # the nori sheet round its lower half, under the film (0.5 mm proud of the rice)
+      - {shape: prism, axis: y, length_m: 0.036, corner_radius_m: 0.0125, profile_m: [[-0.05737, -0.043], [0.05737, -0.043], [0.03436, -0.0035], [-0.03436, -0.0035]], color: [0.85, 0.30, 0.20]}
     markers:
-      - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
       - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
+      - {normal: [0.87, 0, 0.5], dictionary: DICT_6X6_250, side_m: 0.008}  # its right slope
   rice_ball_tuna:
     mass_kg: 0.110
-    friction: 0.8
+    friction: 0.5
     surface: film_over_soft_body
     parts:
-      - {shape: box, size_m: [0.095, 0.035, 0.085], color: [0.86, 0.90, 0.95]}
+      - {shape: prism, axis: y, length_m: 0.035, corner_radius_m: 0.012, profile_m: [[-0.0565, -0.0425], [0.0565, -0.0425], [0, 0.0545]], color: [0.95, 0.94, 0.90]}
+      - {shape: prism, axis: y, length_m: 0.036, corner_radius_m: 0.0125, profile_m: [[-0.05737, -0.043], [0.05737, -0.043], [0.03436, -0.0035], [-0.03436, -0.0035]], color: [0.20, 0.35, 0.75]}
     markers:
-      - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
-      - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
+      - {face: -y, dictionary: DICT_6X6_250, side_m: 0.006}
+      - {normal: [0.87, 0, 0.5], dictionary: DICT_6X6_250, side_m: 0.006}
   rice_ball_kelp:
     mass_kg: 0.105
-    friction: 0.8
+    friction: 0.5
     surface: film_over_soft_body
     parts:
-      - {shape: box, size_m: [0.095, 0.035, 0.085], color: [0.80, 0.88, 0.78]}
+      - {shape: prism, axis: y, length_m: 0.035, corner_radius_m: 0.012, profile_m: [[-0.0565, -0.0425], [0.0565, -0.0425], [0, 0.0545]], color: [0.95, 0.94, 0.90]}
+      - {shape: prism, axis: y, length_m: 0.036, corner_radius_m: 0.0125, profile_m: [[-0.05737, -0.043], [0.05737, -0.043], [0.03436, -0.0035], [-0.03436, -0.0035]], color: [0.20, 0.55, 0.25]}
     markers:
-      - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
-      - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
-  sandwich:
+      - {face: -y, dictionary: DICT_4X4_50, side_m: 0.006}
+      - {normal: [0.87, 0, 0.5], dictionary: DICT_4X4_50, side_m: 0.006}
+  sandwich:  # a wedge pack: a right triangle seen from the side (legs 120 x 125 mm), 70 mm wide,
+    # its cut face slanting up to the back; it stands on its bottom leg, its back upright
     mass_kg: 0.160
-    friction: 0.8
+    friction: 0.5
     surface: film_over_soft_body
     parts:
-      - {shape: box, size_m: [0.120, 0.060, 0.110], color: [0.85, 0.80, 0.65]}
+      - {shape: prism, axis: x, length_m: 0.070, corner_radius_m: 0.004, profile_m: [[-0.060, -0.0625], [0.060, -0.0625], [0.060, 0.0625]], color: [0.90, 0.82, 0.62]}
     markers:
-      - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
-      - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
-  juice:
+      - {normal: [0, -1, 0.96], dictionary: DICT_6X6_250, side_m: 0.008}  # the cut face
+      - {face: +x, dictionary: DICT_6X6_250, side_m: 0.006}
+  juice:  # a 200 ml gable-top carton: 55 x 55 x 80 mm body, its roof and sealed fin on top
     mass_kg: 0.220
-    friction: 0.8
+    friction: 0.45
     surface: creased_carton
     parts:
-      - {shape: box, size_m: [0.060, 0.040, 0.120], color: [0.95, 0.65, 0.15]}
+      - {shape: prism, axis: x, length_m: 0.055, corner_radius_m: 0.002, profile_m: [[-0.0275, -0.050], [0.0275, -0.050], [0.0275, 0.030], [0, 0.045], [-0.0275, 0.030]], color: [0.95, 0.65, 0.15]}
+      - {shape: box, size_m: [0.055, 0.003, 0.010], xyz_m: [0, 0, 0.048], color: [0.95, 0.65, 0.15]}
     markers:
-      - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
       - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
-  stick_salad:
+  stick_salad:  # a tall tapered cup (58 mm across its foot, 74 mm at its rim) with a lid
     mass_kg: 0.150
-    friction: 1.0
+    friction: 0.4
     surface: rigid_plastic_lid
     parts:
-      - {shape: cylinder, radius_m: 0.035, height_m: 0.110, color: [0.55, 0.80, 0.45]}
+      - {shape: frustum, radius_bottom_m: 0.029, radius_top_m: 0.037, height_m: 0.105, xyz_m: [0, 0, -0.0025], color: [0.55, 0.80, 0.45]}
+      - {shape: cylinder, radius_m: 0.039, height_m: 0.005, xyz_m: [0, 0, 0.0525], color: [0.92, 0.93, 0.95]}
     markers:
       - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
       - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
-  coleslaw:
+  coleslaw:  # a low round deli tub (80 mm foot, 98 mm rim) with a flat lid
     mass_kg: 0.180
-    friction: 1.0
+    friction: 0.4
     surface: rigid_plastic_lid
     parts:
-      - {shape: box, size_m: [0.100, 0.100, 0.060], color: [0.80, 0.90, 0.70]}
+      - {shape: frustum, radius_bottom_m: 0.040, radius_top_m: 0.049, height_m: 0.052, xyz_m: [0, 0, -0.003], color: [0.80, 0.90, 0.70]}
+      - {shape: cylinder, radius_m: 0.051, height_m: 0.006, xyz_m: [0, 0, 0.026], color: [0.92, 0.93, 0.95]}
     markers:
-      - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
       - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
-  lunch_box:
+      - {face: +z, dictionary: DICT_4X4_50, side_m: 0.006}
+  lunch_box:  # a flat tray (200 x 150 mm at its rim, 36 mm deep, tapered), the rim's flange, a lid
     non_default_postures: [lying, lying_other]
     mass_kg: 0.450
-    friction: 1.0
+    friction: 0.4
     surface: rigid_plastic_lid
     parts:
-      - {shape: box, size_m: [0.200, 0.150, 0.050], color: [0.30, 0.25, 0.20]}
+      - shape: convex
+        vertices_m: [[-0.092, -0.067, -0.025], [0.092, -0.067, -0.025], [0.092, 0.067, -0.025], [-0.092, 0.067, -0.025], [-0.098, -0.073, 0.011], [0.098, -0.073, 0.011], [0.098, 0.073, 0.011], [-0.098, 0.073, 0.011]]
+        color: [0.14, 0.12, 0.11]
+      - {shape: box, size_m: [0.204, 0.154, 0.004], xyz_m: [0, 0, 0.013], color: [0.14, 0.12, 0.11]}
+      - {shape: box, size_m: [0.192, 0.142, 0.010], xyz_m: [0, 0, 0.020], color: [0.85, 0.62, 0.35]}
     markers:
       - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
-      - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
-  pudding_cup:
+      - {face: -x, dictionary: DICT_6X6_250, side_m: 0.008}  # the end that faces the aisle
+  pudding_cup:  # a tapered cup (58 mm foot, 72 mm rim, 58 mm tall) under a foil lid
     non_default_postures: [lying, upside_down]
     mass_kg: 0.120
-    friction: 1.0
+    friction: 0.4
     surface: rigid_plastic_lid
     parts:
-      - {shape: cylinder, radius_m: 0.036, height_m: 0.060, color: [0.95, 0.85, 0.55]}
-      - {shape: cylinder, radius_m: 0.041, height_m: 0.004, xyz_m: [0, 0, 0.032], color: [0.90, 0.90, 0.92]}
+      - {shape: frustum, radius_bottom_m: 0.029, radius_top_m: 0.036, height_m: 0.058, xyz_m: [0, 0, -0.0015], color: [0.95, 0.85, 0.55]}
+      - {shape: cylinder, radius_m: 0.039, height_m: 0.003, xyz_m: [0, 0, 0.0290], color: [0.90, 0.90, 0.92]}
     markers:
-      - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
+      - {face: +z, dictionary: DICT_6X6_250, side_m: 0.006}
       - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}

@@ -135,12 +135,12 @@ objects:
   - {type: rice_ball_kelp, support: "shelf:2", pose: {x_m: 0.19, y_m: -0.10}, posture: default, expiry: 2026-12-18T03:00}
   - {type: rice_ball_kelp, support: "shelf:2", pose: {x_m: 0.32, y_m: -0.10}, posture: default, expiry: 2026-12-18T22:00}
   # The restock container: one of each type (poses in the container's frame).
-  - {type: lunch_box, support: container, pose: {x_m: -0.13, y_m: 0.08}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: lunch_box, support: container, pose: {x_m: -0.12, y_m: 0.075}, posture: default, expiry: 2026-12-19T22:00}
   - {type: coleslaw, support: container, pose: {x_m: -0.17, y_m: -0.10}, posture: default, expiry: 2026-12-30}
   - {type: pudding_cup, support: container, pose: {x_m: -0.055, y_m: -0.10}, posture: default, expiry: 2026-12-30}
-  - {type: sandwich, support: container, pose: {x_m: 0.06, y_m: 0.11}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: juice, support: container, pose: {x_m: 0.19, y_m: 0.11}, posture: default, expiry: 2026-12-30}
-  - {type: stick_salad, support: container, pose: {x_m: 0.19, y_m: 0.0}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: 0.02, y_m: -0.08, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.07, y_m: -0.08, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.12, y_m: -0.08, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: sandwich, support: container, pose: {x_m: 0.06, y_m: 0.09}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: juice, support: container, pose: {x_m: 0.19, y_m: 0.12}, posture: default, expiry: 2026-12-30}
+  - {type: stick_salad, support: container, pose: {x_m: 0.19, y_m: 0.03}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.025, y_m: -0.08, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.085, y_m: -0.08, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.145, y_m: -0.08, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}

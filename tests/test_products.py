@@ -22,23 +22,46 @@ def _table(name: str = "store"):
 def test_every_marker_of_the_store_has_its_own_id_and_lies_on_its_items_face() -> None:
     table = _table()
     by_marker = table.by_marker()
-    assert len(by_marker) == sum(len(p.markers) for p in table.products) == 54
-    assert sorted(i for _, i in by_marker) == list(range(54))  # one dictionary, numbered 0..53
     catalog = load_catalog().objects
+    assert len(by_marker) == sum(len(p.markers) for p in table.products)
+    assert len(by_marker) == sum(len(catalog[p.type].markers) for p in table.products)
+    for dictionary in table.dictionaries():  # each numbered 0..n-1
+        ids = sorted(i for d, i in by_marker if d == dictionary)
+        assert ids == list(range(len(ids))), dictionary
+    assert {"DICT_6X6_250", "DICT_4X4_50"} <= set(table.dictionaries())
     for product in table.products:
         model = catalog[product.type]
         for marker in product.markers:
             frame = marker.in_object
             assert np.allclose(frame[:3, :3].T @ frame[:3, :3], np.eye(3))
             assert np.linalg.det(frame[:3, :3]) == pytest.approx(1.0)  # a marker reads unmirrored
-            # The marker's z is its face's outward normal; it sits just outside that face.
-            axis, sign = "xyz".index(marker.face[1]), 1 if marker.face[0] == "+" else -1
-            normal = np.zeros(3)
-            normal[axis] = sign
-            assert np.allclose(frame[:3, 2], normal)
-            pts = np.concatenate([part_points(p) for p in model.parts])
-            extent = pts.max(0)[axis] if sign > 0 else pts.min(0)[axis]
-            assert frame[axis, 3] == pytest.approx(extent + sign * 0.0005)
+            normal = frame[:3, 2]
+            assert np.dot(normal, marker_spec(model, marker).direction) > np.cos(np.radians(20))
+            if abs(normal[2]) < 0.9:  # on a side: its y is up the face
+                assert frame[2, 1] > 0
+            # Its print (quiet zone included), 0.5 mm in, lies on the object's outer surface:
+            # on a part's hull (a cup's curved side: within 1 mm of it) and inside none.
+            half = marker.side_m * (1 + 2 / 6) / 2
+            corners = [
+                frame[:3, 3] - 0.0005 * normal + half * (a * frame[:3, 0] + b * frame[:3, 1])
+                for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))
+            ]
+            for p in [frame[:3, 3] - 0.0005 * normal, *corners]:
+                out = [_outside_m(part, p) for part in model.parts]
+                assert min(out) == pytest.approx(0.0, abs=0.001), (product.type, marker.face)
+                assert min(out) > -1e-6, (product.type, marker.face)
+
+
+def marker_spec(model: ObjectModel, marker) -> MarkerSpec:
+    return next(m for m in model.markers if m.label == marker.face and m.side_m == marker.side_m)
+
+
+def _outside_m(part, point) -> float:
+    """How far ``point`` is outside the part's hull (negative: inside)."""
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(part_points(part))
+    return float(np.max(hull.equations[:, :3] @ point + hull.equations[:, 3]))
 
 
 def test_ids_are_numbered_per_dictionary_in_the_scene_files_order() -> None:
@@ -48,16 +71,18 @@ def test_ids_are_numbered_per_dictionary_in_the_scene_files_order() -> None:
     catalog["lunch_box"] = ObjectModel(
         mass_kg=lunch.mass_kg,
         parts=lunch.parts,
-        markers=[MarkerSpec(face="+z", dictionary="DICT_4X4_50", side_m=0.006)],
-    )
+        markers=[MarkerSpec(face="+z", dictionary="DICT_5X5_50", side_m=0.006)],
+    )  # (a dictionary no other product prints)
     table = product_table(scene, catalog)
     four = [
-        (p.name, m.marker_id) for p in table.products for m in p.markers if "4X4" in m.dictionary
+        (p.name, m.marker_id) for p in table.products for m in p.markers if "5X5" in m.dictionary
     ]
     assert [i for _, i in four] == [0, 1, 2]  # the three lunch boxes, in file order
     assert [n for n, _ in four] == ["lunch_box_0", "lunch_box_1", "lunch_box_18"]
     six = sorted(m.marker_id for p in table.products for m in p.markers if "6X6" in m.dictionary)
-    assert six == list(range(48))
+    others = [o for o in scene.objects if o.type != "lunch_box"]
+    count = sum(m.dictionary == "DICT_6X6_250" for o in others for m in catalog[o.type].markers)
+    assert six == list(range(count))
 
 
 def test_one_of_each_types_two_on_the_shelf_is_past_its_expiry() -> None:

@@ -11,6 +11,7 @@ import functools
 
 import numpy as np
 import pytest
+import sapien
 from conftest import running_sim, scene_file
 
 from services.arm.messages import ArmReply, EffectorAction, EffectorCommand, PoseGoal
@@ -75,8 +76,9 @@ def _top(host, kind: str) -> tuple[str, np.ndarray]:
     name, (placed, entity) = next(
         (n, v) for n, v in host.world.objects.items() if v[0].type == kind
     )
-    height = host.world.catalog.objects[kind].parts[0].size_m[2]
-    return name, np.asarray(entity.pose.p, float) + [0, 0, height / 2]
+    body = entity.find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
+    top_z = float(body.compute_global_aabb_tight()[1][2])  # its highest point (a box's lid)
+    return name, np.array([*entity.pose.p[:2], top_z])
 
 
 def _z(host, name: str) -> float:

@@ -1,10 +1,10 @@
 """Object shapes as point sets: a catalog model's surface samples, and 2D area helpers.
 
-The catalog (``scenes/catalog.yaml``) gives each object type's parts (boxes and cylinders) in
-the object frame, z up in the default posture. That is product knowledge, not sim state: the
-geometric verifier compares what the camera sees with these shapes, and tests and benchmarks
-make synthetic clouds from them.
-"""
+The catalog (``scenes/catalog.yaml``) gives each object type's parts in the object frame, z up
+in the default posture: boxes and cylinders are sampled here, prisms, frustums and convex
+parts from their meshes (services/world/geometry.py). That is product knowledge, not sim
+state: the geometric verifier compares what the camera sees with these shapes, and tests and
+benchmarks make synthetic clouds from them."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from services.common.geometry import rpy_to_matrix
+from services.world.geometry import hull_halfspaces, surface_samples
 from services.world.spec import ObjectModel, Part, Shape
 
 # An upside-down can or box rests, and looks, like its default posture (as the sim's layout
@@ -73,8 +74,10 @@ def part_surface(part: Part, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Surface samples and outward normals of one part, in the object frame."""
     if part.shape is Shape.BOX:
         pts, nrm = _box_surface(np.asarray(part.size_m, float), spacing_m)
-    else:
+    elif part.shape is Shape.CYLINDER:
         pts, nrm = _cylinder_surface(part.radius_m, part.height_m, spacing_m)
+    else:  # a prism, frustum or convex part: samples of its mesh, already in the object frame
+        return surface_samples(part, spacing_m)
     r = rpy_to_matrix(np.deg2rad(part.rpy_deg))
     return pts @ r.T + np.asarray(part.xyz_m, float), nrm @ r.T
 
@@ -107,6 +110,9 @@ def default_height_m(model: ObjectModel) -> float:
 
 
 def _inside(part: Part, points: np.ndarray, margin_m: float) -> np.ndarray:
+    if part.shape not in (Shape.BOX, Shape.CYLINDER):
+        normals, offsets = hull_halfspaces(part)
+        return np.all(points @ normals.T < offsets - margin_m, axis=1)
     r = rpy_to_matrix(np.deg2rad(part.rpy_deg))
     local = (points - np.asarray(part.xyz_m, float)) @ r
     if part.shape is Shape.BOX:

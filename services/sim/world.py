@@ -26,8 +26,9 @@ from services.sim.fixtures import (
 from services.sim.layout import PlacedObject, sample_layout
 from services.sim.robot import Robot, ignore_floor_contacts, load_robot
 from services.sim.suction import PadSpec, SuctionGrip
+from services.world.geometry import local_points, part_mesh
 from services.world.products import PrintedMarker, ProductTable, product_table
-from services.world.spec import Catalog, ObjectModel, Scene, Shape, load_catalog
+from services.world.spec import Catalog, ObjectModel, Part, Scene, Shape, load_catalog
 from services.world.surfaces import RIGID_PLASTIC_LID, ObjectSurfaces
 from services.world.trays import load_trays
 
@@ -78,20 +79,43 @@ def _marker_quad(marker: PrintedMarker, tex) -> sapien.render.RenderShapeTriangl
     return sapien.render.RenderShapeTriangleMesh(verts, tris, normals, uvs, mat)
 
 
+def _convex_collision(part: Part, phys_mat) -> sapien.physx.PhysxCollisionShapeConvexMesh:
+    """A prism's, frustum's or convex part's PhysX shape: the convex mesh PhysX cooks from
+    its hull points (services/world/geometry.py), posed as the part."""
+    shape = sapien.physx.PhysxCollisionShapeConvexMesh(
+        vertices=local_points(part).astype(np.float32),
+        scale=np.ones(3, np.float32),
+        material=phys_mat,
+    )
+    shape.local_pose = _part_pose(part)
+    return shape
+
+
+def _mesh_visual(part: Part, mat) -> sapien.render.RenderShapeTriangleMesh:
+    mesh = part_mesh(part)
+    uvs = np.zeros((len(mesh.vertices), 2), np.float32)
+    return sapien.render.RenderShapeTriangleMesh(
+        mesh.vertices, mesh.triangles, mesh.normals, uvs, mat
+    )
+
+
+def _part_pose(part: Part) -> sapien.Pose:
+    return sapien.Pose(p=part.xyz_m, q=matrix_to_quat_wxyz(rpy_to_matrix(np.deg2rad(part.rpy_deg))))
+
+
 def _build_object(
     scene, placed: PlacedObject, model: ObjectModel, phys_mat, extra_visuals=()
 ) -> sapien.Entity:
     b = scene.create_actor_builder()
+    meshes, visuals = [], []  # convex parts: attached to the bodies once built
     for part in model.parts:
-        pose = sapien.Pose(
-            p=part.xyz_m, q=matrix_to_quat_wxyz(rpy_to_matrix(np.deg2rad(part.rpy_deg)))
-        )
+        pose = _part_pose(part)
         mat = material(part.color)
         if part.shape is Shape.BOX:
             half = np.asarray(part.size_m) / 2
             b.add_box_collision(pose=pose, half_size=half, material=phys_mat)
             b.add_box_visual(pose=pose, half_size=half, material=mat)
-        else:
+        elif part.shape is Shape.CYLINDER:
             p = pose * _CYL_TO_Z
             b.add_cylinder_collision(
                 pose=p, radius=part.radius_m, half_length=part.height_m / 2, material=phys_mat
@@ -99,15 +123,20 @@ def _build_object(
             b.add_cylinder_visual(
                 pose=p, radius=part.radius_m, half_length=part.height_m / 2, material=mat
             )
-    # As ActorBuilder.build_entity, but textured marker quads join the render body before it
-    # is added to the entity (SAPIEN cannot add shapes to a body already on an entity).
+        else:
+            meshes.append(_convex_collision(part, phys_mat))
+            visuals.append(_mesh_visual(part, mat))
+    # As ActorBuilder.build_entity, but meshes and textured marker quads join the render body
+    # before it is added to the entity (SAPIEN cannot add shapes to a body already on one).
     entity = sapien.Entity()
     entity.name = placed.name
     render_body = b.build_render_component()
-    for shape in extra_visuals:
+    for shape in (*visuals, *extra_visuals):
         render_body.attach(shape)
     entity.add_component(render_body)
     body = b.build_physx_component()
+    for shape in meshes:
+        body.attach(shape)  # (its mass and inertia follow, at the default density)
     # set_mass keeps the inertia computed at the default density (1000 kg/m^3): scale it too.
     inertia_per_kg = np.asarray(body.inertia) / body.mass
     body.set_mass(model.mass_kg)
@@ -116,6 +145,13 @@ def _build_object(
     entity.set_pose(rigid_pose(placed.rotation, placed.position_m))
     scene.add_entity(entity)
     return entity
+
+
+def _restitution(model: ObjectModel) -> float:
+    """A product's PhysX restitution: 0 (no bounce), or for soft contact the negative of its
+    stiffness (PhysX 5 takes a negative restitution as a compliant contact's spring)."""
+    k = model.contact_stiffness_n_m
+    return 0.0 if k is None else -k
 
 
 def _new_scene() -> sapien.Scene:
@@ -150,7 +186,7 @@ def build_world(spec: Scene, seed: int | None = None, with_robot: bool = True) -
     objects: dict[str, tuple[PlacedObject, sapien.Entity]] = {}
     for p in placed:
         model = catalog.objects[p.type]
-        mat = scene.create_physical_material(model.friction, model.friction, 0.0)
+        mat = scene.create_physical_material(model.friction, model.friction, _restitution(model))
         quads = [
             _marker_quad(m, _marker_texture(m.dictionary, m.marker_id)) for m in printed[p.name]
         ]

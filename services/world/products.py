@@ -18,19 +18,9 @@ from datetime import datetime
 
 import numpy as np
 
-from services.world.geometry import part_points
+from services.world.faces import marker_frame
 from services.world.spec import MarkerSpec, ObjectModel, ObjectPlacement, Scene
 
-# Per face of the bounding box: (axis, sign, right, up), right x up = the outward normal, so
-# that a marker reads unmirrored from outside the object (a mirrored marker is not detected).
-FACES = {
-    "+z": (2, 1, (1, 0, 0), (0, 1, 0)),
-    "-z": (2, -1, (1, 0, 0), (0, -1, 0)),
-    "+x": (0, 1, (0, 1, 0), (0, 0, 1)),
-    "-x": (0, -1, (0, -1, 0), (0, 0, 1)),
-    "+y": (1, 1, (-1, 0, 0), (0, 0, 1)),
-    "-y": (1, -1, (1, 0, 0), (0, 0, 1)),
-}
 # How far a marker's print stands proud of its face (drawn there; its pose is the print's).
 PRINT_PROUD_M = 0.0005
 
@@ -41,17 +31,10 @@ def object_name(placement: ObjectPlacement, index: int) -> str:
 
 
 def marker_in_object(model: ObjectModel, marker: MarkerSpec) -> np.ndarray:
-    """The marker's frame in the object's frame (4 x 4): centred on its face of the object's
-    bounding box, :data:`PRINT_PROUD_M` out."""
-    pts = np.concatenate([part_points(p) for p in model.parts])
-    lo, hi = pts.min(0), pts.max(0)
-    axis, sign, right, up = FACES[marker.face]
-    center = (lo + hi) / 2
-    center[axis] = (hi if sign > 0 else lo)[axis] + sign * PRINT_PROUD_M
-    r, u = np.asarray(right, float), np.asarray(up, float)
-    pose = np.eye(4)
-    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = r, u, np.cross(r, u), center
-    return pose
+    """The marker's frame in the object's frame (4 x 4): on the face of the object that looks
+    its way, flat or slanted or a cup's curved side (services/world/faces.py), centred there
+    and :data:`PRINT_PROUD_M` out."""
+    return marker_frame(model, marker, PRINT_PROUD_M)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,7 +44,7 @@ class PrintedMarker:
     dictionary: str  # an OpenCV predefined dictionary: DICT_6X6_250, DICT_4X4_50...
     marker_id: int  # unique within its dictionary in the scene
     side_m: float  # the black square's side (the white quiet zone around it is 1/6 more)
-    face: str  # +x -x +y -y +z -z of the item's frame
+    face: str  # the face it is printed on as the catalog names it: "+z", "normal [...]"
     in_object: np.ndarray  # 4 x 4: the marker's frame in the item's frame (eq. 3's offset)
 
     @property
@@ -108,7 +91,7 @@ def product_table(scene: Scene, catalog: dict[str, ObjectModel]) -> ProductTable
                     dictionary=spec.dictionary,
                     marker_id=marker_id,
                     side_m=spec.side_m,
-                    face=spec.face,
+                    face=spec.label,
                     in_object=marker_in_object(model, spec),
                 )
             )

@@ -1,16 +1,30 @@
-# Object catalog: objects built from primitives with real-world sizes (YCB where the papers use
-# YCB objects). Each object's local frame has z up in its *default posture* (how a person would
-# set it down: a can on its bottom, a box standing on its smallest face...). Parts are boxes
-# (size_m = full extents) or cylinders (radius_m, height_m; axis = local z), posed in the object
-# frame with xyz_m and rpy_deg. Colours are RGB(A) in 0..1.
+# Object catalog: objects built from convex parts with real-world sizes (YCB where the papers
+# use YCB objects). Each object's local frame has z up in its *default posture* (how a person
+# would set it down: a can on its bottom, a box standing on its smallest face...). Parts, posed
+# in the object frame with xyz_m and rpy_deg (colours RGB(A) in 0..1), are one of
+#   box:      size_m, full extents;
+#   cylinder: radius_m, height_m (axis = local z);
+#   frustum:  radius_bottom_m (at z = -height/2), radius_top_m, height_m: a tapered cup;
+#   prism:    profile_m, a convex polygon of [u, v] points, extruded length_m along axis (x, y
+#             or z; centred): for axis y the points are [x, z] (the profile seen from the
+#             front, -y), for x [y, z], for z [x, y]; corner_radius_m rounds its corners;
+#   convex:   vertices_m, whose convex hull is the part.
+# A concave object is several parts. The sim collides with each part's hull as PhysX's convex
+# mesh of the same points (services/world/geometry.py), and draws it.
 #
 # non_default_postures: the resting postures other than the default one it is found in, of
 #          lying, lying_other, upside_down (all three unless given); one left out rests and
 #          looks as the default one does (a can upside down stands; a box upside down too).
 #          What CLIP calls it (the tidy-up paper's Table I groups) is the posture service's
 #          mapping: prompts/categories.yaml.
-# markers: faces that carry an ArUco marker (store products), by face name (+x -x +y -y +z -z),
-#          with marker id and side length.
+# markers: ArUco markers printed on the product (store products): each on the face that looks
+#          along `face` (+x -x +y -y +z -z) or `normal: [x, y, z]` (a slanted face), within
+#          20 deg, centred there (a cup's curved side: on its tangent plane); an OpenCV
+#          dictionary and the side length (its white quiet zone adds 1/6 each way). A product
+#          prints at most 400 mm^2, quiet zones included (the FCSC rule). Ids are numbered per
+#          scene (services/world/products.py).
+# surface, face_surfaces: what a suction pad meets (services/world/surfaces.py SURFACES).
+# Soft contact is not modelled: see the rice balls below.
 objects:
   # --- tidy-up paper: the five YCB objects ------------------------------------------------
   tomato_soup_can:
@@ -76,13 +90,19 @@ objects:
   # lunch box and a pudding cup. Sizes and masses of the real packs; friction of their outside
   # (film, coated board, moulded plastic) on a shop's shelf; the front is -y (the marker faces
   # the customer); ArUco markers of OpenCV's 6x6 and 4x4 dictionaries, 8 mm and 6 mm.
+  # Soft contact, measured and left out: PhysX 5's compliant contact (SAPIEN 3.0.3 takes a
+  # material's negative restitution -k as a contact spring) is real (on a shelf board a rice
+  # ball sank 0.37, 0.12, 0.03 mm at k = 1, 3, 10 kN/m), but SAPIEN gives it no damping: at a
+  # rice ball's own stiffness (1-3 kN/m) the container's packs bounced without coming to rest
+  # (2.6 mm, 1 kN/m) or crept (1.5 mm in 5 s, 3 kN/m); stiff enough to rest (10 kN/m and up) a
+  # pack sinks 0.03 mm: no softer than rigid. So the film packs are rigid hulls.
   rice_ball:  # salmon: a rounded triangle 95 x 85 mm, 35 mm thick, standing on its flat side
     mass_kg: 0.110
     friction: 0.5
     surface: film_over_soft_body
     parts:
       - {shape: prism, axis: y, length_m: 0.035, corner_radius_m: 0.012, profile_m: [[-0.0565, -0.0425], [0.0565, -0.0425], [0, 0.0545]], color: [0.95, 0.94, 0.90]}
-      # the nori sheet round its lower half, under the film (0.5 mm proud of the rice)
+      # the wrapper's printed band round its lower half (the filling's colour), 0.5 mm proud
       - {shape: prism, axis: y, length_m: 0.036, corner_radius_m: 0.0125, profile_m: [[-0.05737, -0.043], [0.05737, -0.043], [0.03436, -0.0035], [-0.03436, -0.0035]], color: [0.85, 0.30, 0.20]}
     markers:
       - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}

@@ -6,7 +6,8 @@
 # on a side table holds one of each type for restocking, with an RGB-D camera above it; a
 # disposal bin stands on the robot's other side. Behind the robot (x < -0.4 m) the floor is
 # clear for people to walk through (the LiDAR's customers). Products carry small ArUco markers
-# (6x6, 8 mm; two per product, 2 x 64 mm^2 of the 400 mm^2 allowed). Each seed moves every
+# (6x6 and 4x4, 8 and 6 mm; one or two per product, at most 228 mm^2 with their quiet zones of
+# the 400 mm^2 allowed: scenes/catalog.yaml). Each seed moves every
 # product by up to 8 mm and turns it by up to 4 deg (jitter).
 # The robot is the paper's: a UR5e on a mobile base with a gripper and a suction pad on its
 # wrist. The wrist carries the marker camera `wrist` (1440 x 1080, 8 mm lens ~ 26.5 deg vertical field
@@ -113,8 +114,9 @@ furniture:
 # expires first in front). At the store's clock one of each type's two on the shelf is past
 # it; the container's are the freshest.
 clock: 2026-12-18T09:00
-# Shelf products: poses in the shelf's frame (x along the boards, -y towards the front); the
-# marker face (-y) faces the front. Lunch boxes stand turned (their 15 cm side along the board).
+# Shelf products: poses in the shelf's frame (x along the boards, -y towards the front); their
+# fronts (-y: a rice ball's label, a sandwich's cut face) face the aisle. Lunch boxes stand
+# turned (their 15 cm side along the board, their -x end and its marker to the front).
 objects:
   - {type: lunch_box, support: "shelf:0", pose: {x_m: -0.33, y_m: -0.05, yaw_deg: 90}, posture: default, expiry: 2026-12-18T03:00}
   - {type: lunch_box, support: "shelf:0", pose: {x_m: -0.16, y_m: -0.05, yaw_deg: 90}, posture: default, expiry: 2026-12-18T22:00}

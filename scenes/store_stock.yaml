@@ -93,7 +93,8 @@ furniture:
 # Delivered this morning: every ball expires the next evening (the store's clock below).
 clock: 2026-12-18T09:00
 # Columns at y = -0.11 (salmon), 0 (tuna), 0.11 (kelp) of the container's frame; nine balls a
-# column, 50 mm apart along x (35 mm thick, 95 mm wide across the column).
+# column, 50 mm apart along x (triangular packs, 36 mm thick at their label band, 96 mm wide
+# across the column).
 objects:
   - {type: rice_ball, support: container, pose: {x_m: -0.20, y_m: -0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
   - {type: rice_ball, support: container, pose: {x_m: -0.15, y_m: -0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}

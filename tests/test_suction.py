@@ -41,8 +41,9 @@ DT = 1.0 / 500.0
 
 @dataclass(frozen=True, kw_only=True)
 class Product:
-    """A product as a body: a box (size: x, y, z), a cylinder (radius, height) or a triangular
-    prism lying on a face (side, thickness); resting on the floor, its top face up."""
+    """A product as a body: a box (size: x, y, z), a cylinder (radius, height), a triangular
+    prism lying on a face (side, thickness) or standing on one, its top an edge (a ridge:
+    width, thickness, height); resting on the floor."""
 
     name: str
     mass_kg: float
@@ -96,6 +97,13 @@ def _body(scene: sapien.Scene, product: Product) -> sapien.Entity:
         shape = sapien.physx.PhysxCollisionShapeCylinder(r, h / 2, mat)
         shape.local_pose = sapien.Pose(q=[math.sqrt(0.5), 0, math.sqrt(0.5), 0])  # x -> z
         body.attach(shape)
+    elif product.shape == "ridge":  # a prism standing on a face, its top a sharp edge along y
+        w, t, h = product.size_m
+        verts = [(x, y, -h / 2) for x in (-w / 2, w / 2) for y in (-t / 2, t / 2)]
+        verts += [(0.0, y, h / 2) for y in (-t / 2, t / 2)]
+        body.attach(
+            sapien.physx.PhysxCollisionShapeConvexMesh(np.array(verts, np.float32), [1, 1, 1], mat)
+        )
     else:
         s, h = product.size_m
         corners = [(s / math.sqrt(3), 0.0), (-s / (2 * math.sqrt(3)), s / 2)]
@@ -223,6 +231,23 @@ def test_a_pad_across_a_box_edge_does_not_seal() -> None:
     assert c.grip.state().state is VacuumState.LEAKING and c.grip.state().vacuum_kpa < 0.5
     c.run(0.5, lambda t: np.array([0.0, 0.0, 0.2 * t]))
     assert c.grip.held is None and c.body.pose.p[2] == pytest.approx(box.height_m / 2, abs=0.001)
+
+
+def test_a_pad_on_a_ridge_finds_no_patch_to_seal_on() -> None:
+    """On a pack's top edge only the rays along the edge reach it, in a line: no plane, no
+    patch (they once made a plane at random, edge-on to the pad, and a division by zero)."""
+    ridge = Product(
+        name="ridge", mass_kg=0.11, shape="ridge", size_m=(0.1, 0.035, 0.085),
+        surface=RIGID_PLASTIC_LID,
+    )  # fmt: skip
+    c = setup(ridge)
+    c.grip.on()
+    c.run(0.2)
+    seal = c.grip.seal
+    assert seal is not None and not seal.closed and seal.on_fraction == 0.0
+    assert c.grip.state().state is VacuumState.LEAKING and c.grip.state().vacuum_kpa < 0.5
+    c.run(0.5, lambda t: np.array([0.0, 0.0, 0.2 * t]))
+    assert c.grip.held is None
 
 
 @pytest.mark.parametrize(("tilt_deg", "closes"), [(3.0, True), (10.0, False)])

@@ -4,7 +4,8 @@ The catalog (``scenes/catalog.yaml``) gives each object type's parts in the obje
 in the default posture: boxes and cylinders are sampled here, prisms, frustums and convex
 parts from their meshes (services/world/geometry.py). That is product knowledge, not sim
 state: the geometric verifier compares what the camera sees with these shapes, and tests and
-benchmarks make synthetic clouds from them."""
+benchmarks make synthetic clouds from them.
+"""
 
 from __future__ import annotations
 

@@ -61,6 +61,9 @@ _RINGS = ((0.0, 1), (0.5, 6), (0.9, 12))
 _RIM_RAYS = _RINGS[-1][1]
 _RAY_START_M = 1e-4  # rays leave this far out of the pad's face (clear of the pad's own shape)
 _LOOP_POINTS = 90  # seal-line samples that count crease crossings
+# Hits spread less than this (RMS) across their line are a line, not a patch (a rounded ridge's
+# top facet under the pad: no plane to fit, nor to seal on).
+_LINE_SPREAD_M = 1e-4
 # The drive's gains per kg (per kg m^2 turning): 0.1 mm sag at 1 g, critically damped.
 _DRIVE_STIFFNESS = 1e5
 _DRIVE_DAMPING = 2 * math.sqrt(_DRIVE_STIFFNESS)
@@ -287,15 +290,18 @@ class SuctionGrip:
         )
         on = np.array([b is not None and b == target for b in bodies])
         plane = None
-        if on.sum() >= 3:
-            pts = np.array([hits[i].position for i in np.flatnonzero(on)], float)
-            centre = pts.mean(0)
-            normal = np.linalg.svd(pts - centre)[2][2]
+        pts = np.array([hits[i].position for i in np.flatnonzero(on)], float).reshape(-1, 3)
+        centre = pts.mean(0) if len(pts) else np.zeros(3)
+        _, spread, frame = np.linalg.svd(pts - centre) if len(pts) >= 3 else (None, (0, 0), None)
+        if spread[1] > _LINE_SPREAD_M * math.sqrt(len(pts)):
+            normal = frame[2]
             normal = -normal if normal @ axis > 0 else normal  # facing the pad
             residual = np.zeros(len(hits))
             residual[on] = (pts - centre) @ normal
             on &= np.abs(residual) <= spec.flatness_mm / 1000
             plane = centre, normal
+        elif len(pts) >= 3:  # all along one line (a pad on a ridge): no patch to seal on
+            on[:] = False
         rim_off = int((~on[-_RIM_RAYS:]).sum())
         on_fraction = float(on.mean())
         arc = 2 * np.pi * spec.radius_m / _RIM_RAYS

@@ -147,13 +147,6 @@ def _build_object(
     return entity
 
 
-def _restitution(model: ObjectModel) -> float:
-    """A product's PhysX restitution: 0 (no bounce), or for soft contact the negative of its
-    stiffness (PhysX 5 takes a negative restitution as a compliant contact's spring)."""
-    k = model.contact_stiffness_n_m
-    return 0.0 if k is None else -k
-
-
 def _new_scene() -> sapien.Scene:
     """A scene without PhysX's persistent contact manifolds (PCM). With them, a cylinder
     standing on a flat face rocks itself over: a chips can left 1.7 deg off vertical on a
@@ -186,7 +179,7 @@ def build_world(spec: Scene, seed: int | None = None, with_robot: bool = True) -
     objects: dict[str, tuple[PlacedObject, sapien.Entity]] = {}
     for p in placed:
         model = catalog.objects[p.type]
-        mat = scene.create_physical_material(model.friction, model.friction, _restitution(model))
+        mat = scene.create_physical_material(model.friction, model.friction, 0.0)
         quads = [
             _marker_quad(m, _marker_texture(m.dictionary, m.marker_id)) for m in printed[p.name]
         ]

@@ -22,8 +22,8 @@ import msgspec
 import numpy as np
 
 from services.common.geometry import rpy_to_matrix
+from services.world.catalog import QUIET_ZONE, MarkerSpec, ObjectModel, Part, Shape
 from services.world.geometry import part_points
-from services.world.spec import QUIET_ZONE, MarkerSpec, ObjectModel, Part, Shape
 
 MAX_OFF_DEG = 20.0  # the furthest a face's normal may be from the direction a marker asks for
 # A flat marker laid on a curved side stands off it at its edges: at most this far.

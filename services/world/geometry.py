@@ -16,8 +16,8 @@ import msgspec
 import numpy as np
 
 from services.common.geometry import rpy_to_matrix
+from services.world.catalog import Axis, Part, Shape
 from services.world.convex import circle_segments, ring, rounded_polygon
-from services.world.spec import Axis, Part, Shape
 
 DRAWN_SEGMENTS = 48  # a frustum's rings as drawn (its hull's: convex.circle_segments)
 # The axes a prism's profile (u, v) and its extrusion lie along, per extrusion axis.

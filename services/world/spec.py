@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import enum
 import math
-import re
 from datetime import datetime
 from pathlib import Path
 
@@ -17,149 +16,27 @@ import msgspec
 from services.common.yamlio import ConfigError, FieldProblem, load_typed
 from services.robots import ROBOTS
 from services.world.camera_noise import CameraNoise
-from services.world.surfaces import SURFACES, ObjectSurfaces
 
-SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
-CATALOG_PATH = SCENES_DIR / "catalog.yaml"
-
-Vec3 = tuple[float, float, float]
-
-
-def _positive(name: str, *values: float) -> None:
-    for v in values:
-        if not (v > 0 and math.isfinite(v)):
-            raise ValueError(f"{name} must be a positive number, got {v}")
-
-
-def _within(name: str, v: float, lo: float, hi: float) -> None:
-    if not (lo <= v <= hi):
-        raise ValueError(f"{name} must be within [{lo}, {hi}], got {v}")
-
-
-# --- object catalog ---------------------------------------------------------------------
-class Shape(enum.Enum):
-    BOX = "box"
-    CYLINDER = "cylinder"
-
-
-class Posture(enum.Enum):
-    DEFAULT = "default"
-    DEFAULT_ROTATED = "default_rotated"  # default posture, another yaw (Fig. 9's 2nd default)
-    LYING = "lying"  # on its side (rotated 90 deg about local x)
-    LYING_OTHER = "lying_other"  # on another side (rotated 90 deg about local y)
-    UPSIDE_DOWN = "upside_down"
-
-    @property
-    def is_default(self) -> bool:
-        return self in (Posture.DEFAULT, Posture.DEFAULT_ROTATED)
-
-
-class Part(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
-    shape: Shape
-    size_m: Vec3 | None = None  # box: full extents
-    radius_m: float | None = None  # cylinder
-    height_m: float | None = None  # cylinder, along local z
-    xyz_m: Vec3 = (0.0, 0.0, 0.0)
-    rpy_deg: Vec3 = (0.0, 0.0, 0.0)
-    color: tuple[float, ...] = (0.7, 0.7, 0.7)
-
-    def __post_init__(self) -> None:
-        if self.shape is Shape.BOX:
-            if self.size_m is None:
-                raise ValueError("a box part needs size_m: [x, y, z]")
-            _positive("size_m", *self.size_m)
-        else:
-            if self.radius_m is None or self.height_m is None:
-                raise ValueError("a cylinder part needs radius_m and height_m")
-            _positive("radius_m/height_m", self.radius_m, self.height_m)
-        if len(self.color) not in (3, 4) or not all(0 <= c <= 1 for c in self.color):
-            raise ValueError(f"color must be 3 or 4 numbers in [0, 1], got {list(self.color)}")
-
-
-# OpenCV's predefined ArUco dictionaries: DICT_<bits>X<bits>_<how many ids>.
-_DICTIONARY = re.compile(r"DICT_([4-7])X\1_(50|100|250|1000)")
-
-
-def dictionary_size(name: str) -> int:
-    """How many marker ids an ArUco dictionary named as OpenCV names it holds."""
-    m = _DICTIONARY.fullmatch(name)
-    if m is None:
-        raise ValueError(
-            f"dictionary must be an OpenCV ArUco dictionary DICT_<n>X<n>_<ids> (n 4-7, ids "
-            f"50, 100, 250 or 1000), got {name!r}"
-        )
-    return int(m.group(2))
-
-
-class MarkerSpec(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
-    face: str  # +x -x +y -y +z -z of the object's bounding box
-    dictionary: str = "DICT_6X6_250"
-    side_m: float = 0.008
-
-    def __post_init__(self) -> None:
-        if self.face not in ("+x", "-x", "+y", "-y", "+z", "-z"):
-            raise ValueError(f"face must be one of +x -x +y -y +z -z, got {self.face!r}")
-        _within("side_m", self.side_m, 0.002, 0.2)
-        dictionary_size(self.dictionary)
-
-
-NON_DEFAULT = (Posture.LYING, Posture.LYING_OTHER, Posture.UPSIDE_DOWN)
-
-
-class ObjectModel(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
-    mass_kg: float
-    friction: float = 1.0
-    # What a suction pad meets on it (services/world/surfaces.py SURFACES: physical parameters,
-    # not outcomes): everywhere, and per face ("+z": the face whose normal is the body's +z).
-    surface: str = "rigid_plastic_lid"
-    face_surfaces: dict[str, str] = {}
-    parts: list[Part]
-    markers: list[MarkerSpec] = []
-    # The resting postures other than its default one that it is found in (a scene's
-    # non-default objects are drawn from these, in this order). A posture left out rests and
-    # looks as the default one does: a can or a box upside down stands as it should, a can
-    # lying on another side lies as it does on the first.
-    non_default_postures: list[Posture] = msgspec.field(default_factory=lambda: list(NON_DEFAULT))
-
-    def __post_init__(self) -> None:
-        _within("mass_kg", self.mass_kg, 0.001, 50.0)
-        _within("friction", self.friction, 0.0, 5.0)
-        if not self.parts:
-            raise ValueError("an object needs at least one part")
-        wrong = [p.value for p in self.non_default_postures if p not in NON_DEFAULT]
-        if wrong or not self.non_default_postures:
-            raise ValueError(
-                "non_default_postures: one or more of "
-                f"{', '.join(p.value for p in NON_DEFAULT)}, got {wrong or 'none'}"
-            )
-        if len(set(self.non_default_postures)) != len(self.non_default_postures):
-            raise ValueError("non_default_postures: each posture once")
-        for where, name in [("surface", self.surface), *self.face_surfaces.items()]:
-            if name not in SURFACES:
-                raise ValueError(f"{where}: no surface {name!r} (known: {', '.join(SURFACES)})")
-        bad = set(self.face_surfaces) - {"+x", "-x", "+y", "-y", "+z", "-z"}
-        if bad:
-            raise ValueError(f"face_surfaces: faces are +x -x +y -y +z -z, got {sorted(bad)}")
-
-    def surfaces(self) -> ObjectSurfaces:
-        """Its surfaces as the suction physics reads them."""
-        return ObjectSurfaces(
-            default=SURFACES[self.surface],
-            faces={f: SURFACES[n] for f, n in self.face_surfaces.items()},
-        )
-
-    @property
-    def upside_down_is_default(self) -> bool:
-        """Upside down it rests and looks as in its default posture (a can, a box)."""
-        return Posture.UPSIDE_DOWN not in self.non_default_postures
-
-
-class Catalog(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
-    objects: dict[str, ObjectModel]
-
-
-def load_catalog(path: Path = CATALOG_PATH) -> Catalog:
-    return load_typed(path, Catalog)
+# The catalog's types are part of the scene schema: imported from here by most of the code.
+from services.world.catalog import (  # noqa: F401
+    CATALOG_PATH,
+    MARKER_AREA_LIMIT_M2,
+    NON_DEFAULT,
+    QUIET_ZONE,
+    SCENES_DIR,
+    Axis,
+    Catalog,
+    MarkerSpec,
+    ObjectModel,
+    Part,
+    Posture,
+    Shape,
+    Vec3,
+    _positive,
+    _within,
+    dictionary_size,
+    load_catalog,
+)
 
 
 # --- scenes -----------------------------------------------------------------------------

@@ -99,5 +99,8 @@ def test_every_product_rests_upright_on_a_board_and_in_the_container_without_cre
     assert (
         types_on["shelf"]
         == types_on["container"]
-        == set(n for n, m in store.catalog.objects.items() if m.markers)
+        == {o.type for o in store.spec.objects}  # the nine types, each on both
+    )
+    assert len(types_on["shelf"]) == 9 and all(
+        store.catalog.objects[t].markers for t in types_on["shelf"]
     )

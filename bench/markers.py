@@ -21,12 +21,13 @@ import numpy as np
 
 from services.perception.markers import (
     MarkerConfig,
-    ProductMarker,
     Sighting,
     estimate_products,
     expected_rotation,
+    markers_of,
     sightings_in_frame,
 )
+from services.perception.messages import ProductMarkers
 
 SCENE = "marker_test"
 CAMERA = "marker_test"
@@ -106,17 +107,7 @@ def measure_markers(
         world = build_world(spec, seed=seed, with_robot=False)
         settle(world, 0.3)
         driver = CameraDriver(world, camera)
-        wanted = [
-            ProductMarker(
-                product=p.name,
-                dictionary=m.dictionary,
-                marker_id=m.marker_id,
-                side_m=m.side_m,
-                in_object=m.in_object,
-            )
-            for p in world.products.products
-            for m in p.markers
-        ]
+        wanted = markers_of([ProductMarkers.of(p) for p in world.products.products])
         truth = {p.name: true_pose(world, p.name) for p in world.products.products}
         types = {p.name: p.type for p in world.products.products}
         sightings: list[Sighting] = []

@@ -23,6 +23,8 @@ from scipy.ndimage import map_coordinates
 from scipy.spatial.transform import Rotation
 from sklearn.cluster import DBSCAN
 
+from services.perception.messages import ProductMarkers
+
 
 @dataclass(frozen=True, kw_only=True)
 class MarkerConfig:
@@ -53,6 +55,21 @@ class ProductMarker:
     @property
     def key(self) -> tuple[str, int]:
         return self.dictionary, self.marker_id
+
+
+def markers_of(products: Iterable[ProductMarkers]) -> list[ProductMarker]:
+    """Every marker the products of a request carry, by product."""
+    return [
+        ProductMarker(
+            product=p.name,
+            dictionary=m.dictionary,
+            marker_id=m.marker_id,
+            side_m=m.side_m,
+            in_object=m.in_object.numpy(),
+        )
+        for p in products
+        for m in p.markers
+    ]
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -22,9 +22,9 @@ from services.bus.rpc import RpcError, call
 from services.bus.service import Service
 from services.perception.config import MaskConfig, TrayConfig
 from services.perception.markers import (
-    ProductMarker,
     estimate_products,
     expected_rotation,
+    markers_of,
     sightings_in_frame,
 )
 from services.perception.masks import object_mask
@@ -136,17 +136,7 @@ class PerceptionService(Service):
         )
 
     def markers(self, req: MarkersRequest) -> MarkersReply:
-        wanted = [
-            ProductMarker(
-                product=p.name,
-                dictionary=m.dictionary,
-                marker_id=m.marker_id,
-                side_m=m.side_m,
-                in_object=m.in_object.numpy(),
-            )
-            for p in req.products
-            for m in p.markers
-        ]
+        wanted = markers_of(req.products)
         expected = None if req.facing_xy is None else expected_rotation(req.facing_xy)
         sightings, stamps, ms, unknown = [], [], [], 0
         while len(stamps) < req.max_frames and (

@@ -55,13 +55,13 @@ def test_the_wrist_camera_locates_the_middle_tiers_products_by_their_markers() -
         req = MarkersRequest(
             products=[ProductMarkers.of(p) for p in table.products],
             camera="wrist",
-            window_s=1.0,
-            max_frames=3,
+            window_s=3.0,  # the paper's; the frames stop it first
+            max_frames=8,  # a 30 px marker's yaw and pitch scatter ~3 deg a frame
             facing_xy=(float(front[0]), float(front[1])),  # the shelf's front, from the map
         )
         reply = call(session, keys.perception("markers"), req, MarkersReply, timeout_s=300)
         truth = {n: e.pose.to_transformation_matrix() for n, (_, e) in host.world.objects.items()}
-    assert 2 <= reply.frames <= 3 and reply.unknown_detections == 0
+    assert reply.frames == 8 and reply.unknown_detections == 0
     located = {p.name: p for p in reply.products}
     assert len(located) >= 3, reply.missing
     for name, p in located.items():

@@ -316,12 +316,17 @@ def choose_pose(
     nearer the ``expected`` rotation (how it stands on its shelf: upright, its front the
     shelf's way), or without one, the one that stands it clearly more upright (its z nearer
     the world's by :data:`UPRIGHT_MARGIN`; a turn about the vertical, which "upright"
-    cannot tell, is left to reprojection)."""
+    cannot tell, is left to reprojection). Poses within :data:`FLIP_MIN_DEG` of each other
+    are not a flip: the better reprojection stands (the prior, a shelf's exact front, would
+    pull a product turned by a few degrees onto it)."""
     best = poses[0][0]
     if len(poses) < 2 or poses[1][1] > config.ambiguity_ratio * max(poses[0][1], 1e-3):
         return best
     to_object = np.linalg.inv(marker.in_object)
     products = [camera_to_world @ p @ to_object for p, _ in poses[:2]]
+    apart = Rotation.from_matrix(products[0][:3, :3].T @ products[1][:3, :3]).magnitude()
+    if np.degrees(apart) < FLIP_MIN_DEG:
+        return best  # two near-equal poses (nearly straight on): a prior would only bias it
     if expected is not None:
         off = [Rotation.from_matrix(expected.T @ q[:3, :3]).magnitude() for q in products]
         return poses[int(np.argmin(off))][0]
@@ -329,6 +334,9 @@ def choose_pose(
     return poses[1][0] if up[1] - up[0] > UPRIGHT_MARGIN else best
 
 
+# Two poses closer than this are one pose measured twice (a marker seen nearly straight on):
+# the better reprojection stands; a prior is for the mirror pose of a marker seen obliquely.
+FLIP_MIN_DEG = 10.0
 # How much more upright (cosine of the product's z to the world's) the worse-reprojecting of
 # a marker's two poses must stand it to be taken: 0.01 is 8 deg of tilt near upright.
 UPRIGHT_MARGIN = 0.01

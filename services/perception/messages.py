@@ -6,6 +6,7 @@ import msgspec
 import numpy as np
 
 from services.bus.codec import Message, NDArray, check_transforms, register
+from services.perception.container_layout import ContainerLayout
 from services.world.products import Product
 from services.world.spec import dictionary_size
 
@@ -160,3 +161,57 @@ class MarkersReply(Message):
     missing: dict[str, str]  # product -> why it has no pose (never seen, scattered...)
     unknown_detections: int  # markers found that no product asked for carries
     detect_ms: float  # median per frame: preprocessing, detection, PnP
+
+
+@register
+class ContainerRequest(Message):
+    """The items in a container from its fixed RGB-D camera (one frame rendered now), in the
+    layout's columns (services/perception/container_layout.py)."""
+
+    layout: ContainerLayout
+    camera: str = "container_top"
+
+    def __post_init__(self) -> None:
+        if not self.camera:
+            raise ValueError("camera: name the container's camera")
+
+
+class ContainerItem(msgspec.Struct, kw_only=True):
+    index: int  # its label in ContainerReply.labels
+    centre_m: tuple[float, float, float]  # world: its region's box centre, half its height
+    along_m: tuple[float, float]  # its region's edges along the columns (container frame x)
+    across_m: tuple[float, float]  # and across them (container frame y)
+    width_m: float  # along the columns: what the gripper closes on
+    height_m: float  # its top above the floor
+    area_m2: float  # from above
+    box_px: tuple[int, int, int, int]  # column_min, row_min, column_max, row_max
+
+
+class ItemGroup(msgspec.Struct, kw_only=True):
+    """n consecutive items of a column from its -x end, taken together."""
+
+    items: list[int]  # their indices, in order
+    centroid_m: tuple[float, float, float]  # eq. 1: the mean of their centres
+    width_m: float  # their regions' outer edges along the columns, apart
+
+
+class ColumnItems(msgspec.Struct, kw_only=True):
+    type: str
+    baseline_m: float
+    items: list[ContainerItem]  # ordered from the column's -x end
+    groups: list[ItemGroup]  # n = 1, 2, 3 (as many as it holds)
+
+
+class LeftOutItem(msgspec.Struct, kw_only=True):
+    item: ContainerItem
+    reason: str  # overturned: its width or area past the layout's threshold
+
+
+@register
+class ContainerReply(Message):
+    stamp_s: float  # sim time of the frame
+    columns: list[ColumnItems]  # in the layout's order
+    left_out: list[LeftOutItem]
+    labels: NDArray  # uint16 [H, W]: 0 nothing, k the item with index k
+    floor_height_m: float  # the container floor's height under its centre
+    segment_ms: float  # segmentation, measuring and clustering, rendering apart

@@ -7,6 +7,8 @@ rendered now, so it never works from a stale image):
 - ``perception/tray``: TrayRequest -> TrayReply (corners and the dynamic tray mask)
 - ``perception/markers``: MarkersRequest -> MarkersReply (products by their ArUco markers,
   over a window of the camera's frames: services/perception/markers.py)
+- ``perception/container``: ContainerRequest -> ContainerReply (the items in a container from
+  its fixed RGB-D camera, in the layout's columns: services/perception/container_columns.py)
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ from services.bus.messages import CaptureRequest, RGBDFrame
 from services.bus.rpc import RpcError, call
 from services.bus.service import Service
 from services.perception.config import MaskConfig, TrayConfig
+from services.perception.container import NoContainerInView
+from services.perception.container_columns import locate_items, to_reply
 from services.perception.markers import (
     ProductMarker,
     estimate_products,
@@ -29,6 +33,8 @@ from services.perception.markers import (
 )
 from services.perception.masks import object_mask
 from services.perception.messages import (
+    ContainerReply,
+    ContainerRequest,
     LocatedProduct,
     MarkersReply,
     MarkersRequest,
@@ -65,6 +71,7 @@ class PerceptionService(Service):
         self.serve(keys.perception("objects", self.robot), ObjectsRequest, self.objects)
         self.serve(keys.perception("tray", self.robot), TrayRequest, self.tray)
         self.serve(keys.perception("markers", self.robot), MarkersRequest, self.markers)
+        self.serve(keys.perception("container", self.robot), ContainerRequest, self.container)
 
     def health_info(self) -> dict[str, str | int | float | bool]:
         return {"requests": self._requests, "last_ms": round(self._last_ms, 1)}
@@ -199,6 +206,16 @@ class PerceptionService(Service):
             unknown_detections=unknown,
             detect_ms=float(np.median(ms)),
         )
+
+    def container(self, req: ContainerRequest) -> ContainerReply:
+        frame = self._frame(req.camera)
+        t0 = time.perf_counter()
+        try:
+            result = locate_items(frame, req.layout)
+        except NoContainerInView as exc:
+            raise RpcError("not_found", str(exc)) from None
+        self._done(t0)
+        return to_reply(result, frame.stamp_s, self._last_ms)
 
     def _done(self, t0: float) -> None:
         self._requests += 1

@@ -37,6 +37,8 @@ from services.bus.messages import (
 )
 from services.bus.rpc import RpcError, call
 from services.perception.messages import (
+    ContainerReply,
+    ContainerRequest,
     MarkersReply,
     MarkersRequest,
     ObjectsReply,
@@ -313,6 +315,12 @@ class RobotClient:
         """Products by their markers over ``req.window_s`` of the camera's frames."""
         return self.call(
             "perception", keys.perception("markers", self.robot), req, MarkersReply, timeout_s
+        )
+
+    def container(self, req: ContainerRequest, timeout_s: float = 60.0) -> ContainerReply:
+        """The items in a container from its camera, in the request's layout's columns."""
+        return self.call(
+            "perception", keys.perception("container", self.robot), req, ContainerReply, timeout_s
         )
 
     def put(self, key: str, msg) -> None:

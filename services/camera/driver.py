@@ -126,6 +126,14 @@ class CameraDriver:
         k[1, 2] -= 0.5
         return k
 
+    def entity_ids(self) -> np.ndarray:
+        """The latest picture's entity per pixel (uint32 [H, W]: each actor's ``per_scene_id``,
+        0 where nothing was hit), as the renderer drew it. Ground truth, for the evaluator
+        alone: robot-side perception never sees it (it only travels on the bus as pixels)."""
+        ids = self._cam.get_picture("Segmentation")[..., 1]
+        s = self.spec.supersample
+        return np.ascontiguousarray(ids[s // 2 :: s, s // 2 :: s]).astype(np.uint32)
+
     def capture(self, stamp_s: float | None = None) -> RGBD:
         """Render now (at sim time ``stamp_s``, which motion blur needs; None: a still frame).
         The caller must have stepped physics; this updates the render state."""

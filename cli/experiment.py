@@ -18,7 +18,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from cli import faults, markers, soak
+from cli import container, faults, markers, soak
 from cli.errors import config_errors
 from cli.prompts import (
     CAPTURE_STANDOFF_M,
@@ -204,6 +204,7 @@ def posture(
 app.command("faults")(faults.faults)
 app.command("soak")(soak.soak)
 app.command("markers")(markers.markers)
+app.command("container")(container.container)
 
 for _spec in tasks().values():
     _module = _spec.cli_module()

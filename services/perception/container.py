@@ -30,7 +30,6 @@ from services.perception.config import PlaneFitConfig
 from services.perception.container_layout import ContainerGeometry
 from services.perception.pointcloud import WORLD_UP, Plane, RGBDLike, fit_plane, world_points
 
-
 HEIGHT_LEVEL_M = 0.0005  # the watershed's 8-bit height image: 0.5 mm a level, up to 127 mm
 
 

@@ -8,6 +8,7 @@ from cli import (
     arm,
     bench,
     bus,
+    calibrate,
     experiment,
     pack,
     perceive,
@@ -65,3 +66,4 @@ app.command("status")(status.status)
 app.command("up")(up.up)
 app.command("demo")(task(DEFAULT_TASK).cli_module().demo)
 app.command("pack")(pack.pack)
+app.command("calibrate")(calibrate.calibrate)

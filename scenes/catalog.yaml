@@ -157,3 +157,17 @@ objects:
     markers:
       - {face: +z, dictionary: DICT_6X6_250, side_m: 0.008}
       - {face: -y, dictionary: DICT_6X6_250, side_m: 0.008}
+  # --- calibration ------------------------------------------------------------------------
+  # The calibration bar `stowbot calibrate` shows a fixed camera: a 34 cm bar the gripper
+  # holds by one end, a plate across its middle flush with its top carrying a 50 mm 4x4
+  # ArUco marker (another dictionary than the products' 6x6 markers). It waits on the
+  # container's table with its near end over the table's edge, where the gripper takes it.
+  calibration_bar:
+    non_default_postures: [lying]
+    mass_kg: 0.05
+    friction: 1.5
+    parts:
+      - {shape: box, size_m: [0.34, 0.02, 0.03], color: [0.25, 0.25, 0.28]}
+      - {shape: box, size_m: [0.07, 0.07, 0.004], xyz_m: [0, 0, 0.013], color: [0.95, 0.95, 0.95]}
+    markers:
+      - {face: +z, dictionary: DICT_4X4_250, side_m: 0.05}

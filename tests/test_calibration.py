@@ -21,6 +21,7 @@ from services.calibration.rigid import (
     average_rotations,
     fit_rigid,
     fit_rigid_tool_offset,
+    jackknife_spread_m,
     nearest_rotation,
     orientation_transform,
     rotation_angle_deg,
@@ -174,6 +175,13 @@ def test_the_fit_finds_an_unknown_marker_offset_on_the_tool() -> None:
     assert rotation_angle_deg(got.fit.rotation, r) < rotation_angle_deg(known.rotation, r) + 0.05
     assert np.linalg.norm(got.fit.translation_m - t) < 0.005
     assert got.fit.rms_m < 0.0015
+    # The jackknife's standard error at the camera's origin and at a point among the pairs
+    # is of the size of the actual errors (within a factor of 3 either way).
+    probes = np.array([[0.0, 0.0, 0.0], (np.linalg.inv(r) @ (poses[:, :3, 3].mean(0) - t))])
+    spread = jackknife_spread_m(cam, poses, np.array([0.0, 0.0, -0.15]), probes)
+    truth = probes @ r.T + t
+    actual = np.linalg.norm(got.fit.apply(probes) - truth, axis=1)
+    assert np.all(spread > actual / 3) and np.all(spread < 3 * actual + 0.0005)
     # The design's offset alone (5 mm off) leaves residuals the joint fit removes.
     plain = fit_rigid(cam, poses[:, :3, 3] + poses[:, :3, :3] @ np.array([0.0, 0.0, -0.15]))
     assert plain.rms_m > 2 * got.fit.rms_m

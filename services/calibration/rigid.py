@@ -211,3 +211,28 @@ def fit_rigid_tool_offset(
         if moved < tol_m:
             break
     return ToolOffsetFit(fit=fit, offset_m=o, observability=observability, iterations=it)
+
+
+def jackknife_spread_m(
+    camera_m: np.ndarray,
+    tool_to_robot: np.ndarray,
+    offset0_m: np.ndarray,
+    probes_camera_m: np.ndarray,
+) -> np.ndarray:
+    """How far the fit's mapping of camera points ``probes_camera_m`` [K, 3] moves when one
+    pair at a time is left out: the jackknife estimate of its standard error (3D, metres,
+    per probe; sqrt((N - 1) / N * sum |x_i - mean|^2)). Needs one pair more than the fit."""
+    cam = _points("camera points", camera_m)
+    poses = np.asarray(tool_to_robot, float)
+    probes = _points("probe points", probes_camera_m)
+    n = len(cam)
+    if n <= MIN_PAIRS:
+        raise CalibrationError(f"a jackknife needs more than {MIN_PAIRS} pairs, got {n}")
+    mapped = []
+    for i in range(n):
+        keep = np.arange(n) != i
+        f = fit_rigid_tool_offset(cam[keep], poses[keep], offset0_m)
+        mapped.append(f.fit.apply(probes))
+    mapped = np.array(mapped)  # [N, K, 3]
+    dev = mapped - mapped.mean(0)
+    return np.sqrt((n - 1) / n * np.sum(dev**2, axis=(0, 2)))

@@ -1,0 +1,212 @@
+"""``stowbot calibrate CAMERA``: the camera -> robot transform of a fixed camera (store paper
+II.B.3), measured on the sim robot and written to ``calibration/<camera>.yaml``.
+
+It starts a stack (router, sim host with its cameras, arm service) on the scene with the
+calibration bar added beside the camera's container, runs
+:func:`services.calibration.procedure.run_calibration` over the bus, prints the pairs'
+residuals and writes the calibration file (validated, atomic). Logs go to
+``runs/calibrate-<camera>-<time>/``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from datetime import datetime
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from cli.errors import config_errors, err_console
+from cli.stack import Stack
+from services.calibration.file import (
+    AreaCalibration,
+    BasePose,
+    CalibrationFile,
+    PointPair,
+    Transform,
+    calibration_path,
+    save_calibration,
+)
+from services.calibration.procedure import (
+    CalibrationConfig,
+    CalibrationResult,
+    run_calibration,
+    wait_ready,
+)
+from services.calibration.rigid import MIN_PAIRS, CalibrationError
+from services.calibration.robot import MoveFailed
+from services.calibration.target import calibration_site, scene_with_target
+from services.robots import by_name
+from services.world.spec import load_scene
+
+console = Console()
+
+
+def to_file(result: CalibrationResult, camera: str, scene: str) -> CalibrationFile:
+    fit = result.fit.fit
+    pairs = [
+        PointPair(
+            camera_m=tuple(round(float(v), 9) for v in m.marker_camera_m),
+            robot_m=tuple(round(float(v), 9) for v in p),
+            residual_mm=round(float(r) * 1000, 4),
+        )
+        for m, p, r in zip(result.measurements, result.robot_points_m, fit.residuals_m, strict=True)
+    ]
+    res = np.array([p.residual_mm for p in pairs])
+    x, y, yaw = result.site.base_pose
+    return CalibrationFile(
+        camera=camera,
+        scene=scene,
+        robot_frame="ur_base",
+        base_pose=BasePose(x_m=round(x, 6), y_m=round(y, 6), yaw_deg=round(math.degrees(yaw), 6)),
+        camera_to_world=Transform.of(result.camera_to_world),
+        marker_offset_tcp_m=tuple(round(float(v), 9) for v in result.fit.offset_m),
+        areas={
+            result.site.container.name: AreaCalibration(
+                camera_to_robot=Transform.of(fit.matrix),
+                pairs=pairs,
+                residual_rms_mm=round(float(np.sqrt(np.mean(res**2))), 4),
+                residual_max_mm=round(float(res.max()), 4),
+                orientation=Transform.of(_with_rotation(result.orientation)).rotation,
+            )
+        },
+        created=datetime.now().isoformat(timespec="seconds"),
+    )
+
+
+def _with_rotation(r: np.ndarray) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = r
+    return m
+
+
+def summary(result: CalibrationResult, path: Path | None) -> dict:
+    fit = result.fit.fit
+    c2w = result.camera_to_world
+    return {
+        "camera_to_arm_base": fit.matrix.tolist(),
+        "camera_to_world": c2w.tolist(),
+        "residual_rms_mm": fit.rms_m * 1000,
+        "residual_max_mm": fit.max_m * 1000,
+        "residuals_mm": (fit.residuals_m * 1000).tolist(),
+        "poses": len(result.measurements) + len(result.missed),
+        "poses_missed": result.missed,
+        "marker_offset_tcp_m": result.fit.offset_m.tolist(),
+        "marker_offset_design_m": result.design.marker_in_tcp().tolist(),
+        "offset_observability": result.fit.observability,
+        "orientation_vs_svd_deg": result.orientation_vs_svd_deg,
+        "jackknife_camera_mm": _opt_mm(result.spread_camera_m),
+        "jackknife_floor_mm": _opt_mm(result.spread_floor_m),
+        "timings_s": result.timings_s,
+        "file": str(path) if path else None,
+    }
+
+
+def _opt_mm(v: float | None) -> float | None:
+    return None if v is None else v * 1000
+
+
+def _mm(v) -> str:
+    return " ".join(f"{x * 1000:7.1f}" for x in v)
+
+
+def print_result(result: CalibrationResult, path: Path | None) -> None:
+    fit = result.fit.fit
+    table = Table(title="Point pairs (mm)", title_justify="left")
+    table.add_column("pose", justify="right")
+    table.add_column("camera x y z", justify="right")
+    table.add_column("robot x y z", justify="right")
+    table.add_column("resid.", justify="right")
+    for m, p, r in zip(result.measurements, result.robot_points_m, fit.residuals_m, strict=True):
+        table.add_row(str(m.index + 1), _mm(m.marker_camera_m), _mm(p), f"{r * 1000:.2f}")
+    console.print(table)
+    if result.missed:
+        console.print(f"[yellow]marker not seen in poses[/] {[i + 1 for i in result.missed]}")
+    console.print(
+        f"residual RMS {fit.rms_m * 1000:.2f} mm, max {fit.max_m * 1000:.2f} mm "
+        f"({len(result.measurements)} pairs)",
+        highlight=False,
+    )
+    off, design = result.fit.offset_m, result.design.marker_in_tcp()
+    console.print(
+        f"marker on the tool: {_mm(off)} mm (design {_mm(design)}), "
+        f"observability {result.fit.observability:.2f}",
+        highlight=False,
+    )
+    c2w = result.camera_to_world
+    console.print(f"camera in the world: {_mm(c2w[:3, 3])} mm", highlight=False)
+    if result.spread_camera_m is not None:
+        console.print(
+            f"standard error (jackknife): camera {result.spread_camera_m * 1000:.1f} mm, "
+            f"container floor {result.spread_floor_m * 1000:.1f} mm",
+            highlight=False,
+        )
+    console.print(
+        f"averaged orientation transform {result.orientation_vs_svd_deg:.2f} deg from the "
+        "SVD's rotation",
+        highlight=False,
+    )
+    if path is not None:
+        console.print(f"wrote {path}", soft_wrap=True, highlight=False)
+
+
+def calibrate(
+    camera: Annotated[str, typer.Argument(help="A fixed camera of the scene (container_top).")],
+    scene: Annotated[str, typer.Option(help="Scene name or YAML path.")] = "store",
+    poses: Annotated[
+        int, typer.Option(help=f"Poses to show the marker in (at least {MIN_PAIRS}).")
+    ] = 8,
+    frames: Annotated[int, typer.Option(help="Frames measured per pose.")] = 3,
+    out: Annotated[
+        Path | None,
+        typer.Option(help="Calibration file (default calibration/<camera>.yaml)."),
+    ] = None,
+    seed: Annotated[int | None, typer.Option(help="Layout seed (default: the scene's).")] = None,
+    realtime_factor: Annotated[
+        float, typer.Option(help="Sim speed target (1 = real time; 0 = as fast as it goes).")
+    ] = 0.0,
+    as_json: Annotated[bool, typer.Option("--json", help="The result as JSON.")] = False,
+) -> None:
+    """Move a marker the robot holds through poses the camera sees, fit the camera -> robot
+    transform by SVD, print the residuals and write the calibration file."""
+    with config_errors():
+        spec = load_scene(scene)
+    try:
+        cfg = CalibrationConfig(camera=camera, poses=poses, frames_per_pose=frames)
+        site = calibration_site(spec, camera)
+        model = by_name(spec.robot.model)
+    except (CalibrationError, ValueError) as exc:
+        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        raise typer.Exit(2) from None
+    run_dir = Path("runs") / f"calibrate-{camera}-{datetime.now():%Y%m%d-%H%M%S}"
+    scene_file = run_dir / "scene.yaml"
+    scene_file.parent.mkdir(parents=True, exist_ok=True)
+    scene_file.write_text(scene_with_target(scene, site), encoding="utf-8")
+    with config_errors():
+        load_scene(str(scene_file))
+    say = (lambda m: None) if as_json else (lambda m: console.print(f"[dim]{m}[/]"))
+    try:
+        with Stack(
+            ("arm",),
+            scene=str(scene_file),
+            seed=seed,
+            realtime_factor=realtime_factor,
+            log_dir=run_dir / "logs",
+        ) as stack:
+            say(f"starting the sim and the arm service (logs: {run_dir / 'logs'})")
+            wait_ready(stack.session, camera)
+            result = run_calibration(stack.session, model, site, cfg, say)
+    except (CalibrationError, MoveFailed) as exc:
+        err_console.print(f"[bold red]calibration failed:[/] {exc}", highlight=False)
+        raise typer.Exit(1) from None
+    path = out or calibration_path(camera)
+    save_calibration(to_file(result, camera, spec.name), path)
+    if as_json:
+        typer.echo(json.dumps(summary(result, path), indent=2))
+    else:
+        print_result(result, path)

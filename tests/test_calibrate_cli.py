@@ -1,0 +1,243 @@
+"""`stowbot calibrate` and its file: the calibration YAML round trip and its errors (file,
+line, field), the site and poses it plans from the scene file, bad input refused before
+anything starts, and (slow) the whole calibration on the sim robot, its fitted camera pose
+checked against the camera's true pose."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from cli.main import app
+from services.calibration.file import (
+    AreaCalibration,
+    BasePose,
+    CalibrationFile,
+    PointPair,
+    Transform,
+    dump_calibration,
+    load_calibration,
+    save_calibration,
+)
+from services.calibration.rigid import fit_rigid, nearest_rotation, rotation_angle_deg
+from services.calibration.target import (
+    TARGET_TYPE,
+    TargetDesign,
+    calibration_site,
+    scene_with_target,
+    show_poses,
+)
+from services.common.geometry import look_at
+from services.common.yamlio import ConfigError
+from services.world.spec import load_scene
+
+runner = CliRunner()
+
+
+def _calibration() -> CalibrationFile:
+    rng = np.random.default_rng(0)
+    r = nearest_rotation(rng.normal(size=(3, 3)))
+    cam = rng.uniform(-0.2, 0.2, (6, 3)) + [0, 0, 0.8]
+    rob = cam @ r.T + [0.1, 0.2, 0.3] + rng.normal(0, 0.001, (6, 3))
+    fit = fit_rigid(cam, rob)
+    pairs = [
+        PointPair(camera_m=tuple(c), robot_m=tuple(p), residual_mm=float(e) * 1000)
+        for c, p, e in zip(cam, rob, fit.residuals_m, strict=True)
+    ]
+    area = AreaCalibration(
+        camera_to_robot=Transform.of(fit.matrix),
+        pairs=pairs,
+        residual_rms_mm=fit.rms_m * 1000,
+        residual_max_mm=fit.max_m * 1000,
+        orientation=fit.rotation.tolist(),
+    )
+    return CalibrationFile(
+        camera="container_top",
+        scene="store",
+        robot_frame="ur_base",
+        base_pose=BasePose(x_m=0.25, y_m=0.22, yaw_deg=90.0),
+        camera_to_world=Transform.of(fit.matrix),
+        areas={"container": area},
+    )
+
+
+def test_a_calibration_file_round_trips(tmp_path: Path) -> None:
+    cal = _calibration()
+    path = save_calibration(cal, tmp_path / "calibration" / "container_top.yaml")
+    assert load_calibration(path) == cal
+    assert not [p for p in path.parent.iterdir() if p.name != path.name]  # no temp file left
+    text = path.read_text()
+    assert text.startswith("# Camera calibration") and "camera_to_robot:" in text
+
+
+def _broken(tmp_path: Path, old: str, new: str) -> Path:
+    text = dump_calibration(_calibration())
+    assert old in text
+    path = tmp_path / "bad.yaml"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+def _line_of(path: Path, needle: str) -> int:
+    return next(i for i, ln in enumerate(path.read_text().splitlines(), 1) if needle in ln)
+
+
+@pytest.mark.parametrize(
+    ("first", "problem"), [("2.0, ", "not a rotation"), ("2.0, 1.0, ", "3 rows of 3 numbers")]
+)
+def test_a_rotation_that_is_not_one_is_rejected_with_file_line_and_field(
+    tmp_path, first: str, problem: str
+) -> None:
+    text = dump_calibration(_calibration())
+    row = re.search(r"  rotation:\n  - \[([-0-9.e]+), ", text)
+    path = tmp_path / "bad.yaml"
+    path.write_text(text[: row.start(1)] + first + text[row.end(0) :])
+    with pytest.raises(ConfigError) as exc:
+        load_calibration(path)
+    err = exc.value
+    assert err.path == path and err.field == "camera_to_world.rotation"
+    assert err.line == _line_of(path, "rotation:") and problem in err.problem
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field", "problem"),
+    [
+        ("yaw_deg: 90.0}", "yaw_deg: 90.0, z_m: 1}", "base_pose.z_m", "unknown field"),
+        ("residual_rms_mm: ", "residual_rms_mm: 9", "areas.container.residual_rms_mm", "RMS"),
+        ("robot_frame: ur_base", "robot_frame:", "robot_frame", "has no value"),
+    ],
+    ids=["unknown_field", "rms_not_the_pairs", "empty_value"],
+)
+def test_bad_calibration_fields_are_named(tmp_path, old, new, field, problem) -> None:
+    path = _broken(tmp_path, old, new)
+    with pytest.raises(ConfigError) as exc:
+        load_calibration(path)
+    assert exc.value.field == field and problem in exc.value.problem
+    assert exc.value.line == _line_of(path, field.split(".")[-1])
+    assert str(exc.value).startswith(f"{path}:{exc.value.line}:")
+
+
+def test_too_few_pairs_in_a_file_are_rejected(tmp_path) -> None:
+    text = dump_calibration(_calibration())
+    head, pairs = text.split("    pairs:\n")
+    items = pairs.split("    - camera_m")
+    kept = "    - camera_m".join(items[:5])  # 4 pairs, then the rest of the area
+    rest = items[-1][items[-1].index("    residual_rms_mm") :]
+    path = tmp_path / "few.yaml"
+    path.write_text(head + "    pairs:\n" + kept + rest)
+    with pytest.raises(ConfigError, match="at least 5 point pairs, got 4") as exc:
+        load_calibration(path)
+    assert exc.value.field == "areas.container.pairs"
+
+
+# --- the site, from the scene file -------------------------------------------------------
+def test_the_store_site_puts_the_bar_beside_the_container_over_the_table_edge() -> None:
+    scene = load_scene("store")
+    site = calibration_site(scene, "container_top")
+    design = TargetDesign.from_catalog()
+    assert site.container.name == "container" and site.table_top_z_m == pytest.approx(0.40)
+    # The robot before the table's side towards its start, facing it.
+    assert site.base_pose == pytest.approx((0.25, 0.22, math.pi / 2))
+    # The bar along +y, in the 10 cm strip at the table's -x end, its near end 6 cm beyond
+    # the table's near edge (y 0.60), its grip 2 cm from that end.
+    assert site.bar_yaw_rad == pytest.approx(math.pi / 2)
+    assert site.grip_xy_m == pytest.approx((-0.05, 0.56))
+    assert site.grip_z_m == pytest.approx(0.40 + design.height_m / 2)
+    assert design.grip_to_marker_m == pytest.approx(0.15)
+    assert site.target_placement["pose"] == {"x_m": -0.3, "y_m": -0.14, "yaw_deg": 90.0}
+
+
+def test_the_scene_with_the_bar_loads_and_keeps_the_other_objects(tmp_path) -> None:
+    site = calibration_site(load_scene("store"), "container_top")
+    path = tmp_path / "store_calibration.yaml"
+    path.write_text(scene_with_target("store", site))
+    scene = load_scene(str(path))
+    store = load_scene("store")
+    assert scene.objects[:-1] == store.objects  # (their marker ids follow their order)
+    assert scene.objects[-1].type == TARGET_TYPE and scene.objects[-1].support == "side_table"
+
+
+def test_the_poses_spread_over_the_container_and_turn_the_tool() -> None:
+    site = calibration_site(load_scene("store"), "container_top")
+    arm = np.array(site.base_pose[:2])
+    poses = show_poses(8, site, arm_xy_m=arm, yaw_deg=60, tilt_deg=15)
+    xyz = np.array([p for p, _ in poses])
+    assert np.all(np.abs(xyz[:, 0] - 0.25) <= 0.13) and np.all(np.abs(xyz[:, 1] - 0.85) <= 0.08)
+    assert np.all((0.62 <= xyz[:, 2]) & (xyz[:, 2] <= 0.78))
+    assert np.ptp(xyz, axis=0).min() > 0.08  # a volume, not a plane
+    rots = [r for _, r in poses]
+    angles = [rotation_angle_deg(rots[0], r) for r in rots[1:]]
+    assert max(angles) > 60  # (the offset on the tool needs turns)
+    for r in rots:  # the approach stays within the tilt of straight down
+        assert np.degrees(np.arccos(-r[2, 0])) < 15 * math.sqrt(2) + 1
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["nope"], "no camera 'nope' in scene 'store'"),
+        (["wrist"], "camera 'wrist' rides on the robot"),
+        (["container_top", "--poses", "4"], "--poses must be at least 5, got 4"),
+        (["container_top", "--scene", "missing_scene"], "no scene named 'missing_scene'"),
+    ],
+    ids=["unknown_camera", "robot_camera", "too_few_poses", "unknown_scene"],
+)
+def test_bad_input_is_refused_before_anything_starts(tmp_path, monkeypatch, args, message):
+    monkeypatch.chdir(tmp_path)
+    result = runner.invoke(app, ["calibrate", *args], terminal_width=200)
+    assert result.exit_code == 2, result.output
+    assert message in result.output
+    assert not (tmp_path / "runs").exists()  # no stack was started
+
+
+# --- end to end on the sim -----------------------------------------------------------------
+def _true_camera_to_world(scene, name: str) -> np.ndarray:
+    """The camera's pose as the scene file sets it (SAPIEN's look-at frame, x forward, y
+    left, z up) in the OpenCV convention the frames use (x right, y down, z forward)."""
+    cam = next(c for c in scene.cameras if c.name == name)
+    eye = np.asarray(cam.pose.xyz_m, float)
+    r = look_at(eye, np.asarray(cam.look_at_m, float))
+    t = np.eye(4)
+    t[:3, :3] = np.stack([-r[:, 1], -r[:, 2], r[:, 0]], axis=1)
+    t[:3, 3] = eye
+    return t
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_calibrate_the_container_camera_on_the_sim(tmp_path, monkeypatch) -> None:
+    """The real stack (router, sim host with the camera, arm service) and the real fit. The
+    fitted camera pose is compared with the scene's: the tolerance follows from the residual
+    RMS s over N pairs spread ~0.1 m (rotation ~ s / 0.1 m / sqrt(N) rad, the camera 0.75 m
+    away), times 3, plus 1 mm for the frames' principal point, half a pixel off OpenCV's
+    convention (measured: 0.500 px), which the fit takes up as a 0.05 deg turn."""
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "container_top.yaml"
+    result = runner.invoke(
+        app, ["calibrate", "container_top", "--out", str(out), "--json"], terminal_width=80
+    )
+    assert result.exit_code == 0, result.output
+    got = json.loads(result.stdout)
+    n = got["poses"] - len(got["poses_missed"])
+    assert n >= 7 and got["residual_rms_mm"] <= 2.0  # the issue's target
+    cal = load_calibration(out)
+    area = cal.areas["container"]
+    assert area.residual_rms_mm == pytest.approx(got["residual_rms_mm"], abs=0.01)
+    truth = _true_camera_to_world(load_scene("store"), "container_top")
+    fitted = cal.camera_to_world.matrix
+    s_m = got["residual_rms_mm"] / 1000
+    rot_tol_rad = 3 * s_m / 0.1 / math.sqrt(n) + math.radians(0.05)
+    assert rotation_angle_deg(fitted[:3, :3], truth[:3, :3]) < math.degrees(rot_tol_rad)
+    pos_err = np.linalg.norm(fitted[:3, 3] - truth[:3, 3])
+    assert pos_err < 0.75 * rot_tol_rad + 3 * s_m + 0.001
+    # Where it matters: a point on the container's floor, through the camera, lands within
+    # 3 s + 1 mm of where it is.
+    floor = np.array([0.25, 0.85, 0.41, 1.0])
+    mapped = fitted @ np.linalg.inv(truth) @ floor
+    assert np.linalg.norm(mapped[:3] - floor[:3]) < 3 * s_m + 0.001

@@ -28,6 +28,7 @@ from services.calibration.file import (
     BasePose,
     CalibrationFile,
     PointPair,
+    SafeAreaSpec,
     Transform,
     calibration_path,
     save_calibration,
@@ -47,8 +48,9 @@ from services.world.spec import load_scene
 console = Console()
 
 
-def to_file(result: CalibrationResult, camera: str, scene: str) -> CalibrationFile:
+def to_file(result: CalibrationResult, camera: str, scene: str, model) -> CalibrationFile:
     fit = result.fit.fit
+    area = result.safe_area(model)
     pairs = [
         PointPair(
             camera_m=tuple(round(float(v), 9) for v in m.marker_camera_m),
@@ -73,6 +75,11 @@ def to_file(result: CalibrationResult, camera: str, scene: str) -> CalibrationFi
                 residual_rms_mm=round(float(np.sqrt(np.mean(res**2))), 4),
                 residual_max_mm=round(float(res.max()), 4),
                 orientation=Transform.of(_with_rotation(result.orientation)).rotation,
+                safe_area=SafeAreaSpec(
+                    center_xy_m=tuple(round(v, 6) for v in area.center_xy_m),
+                    yaw_deg=round(math.degrees(area.yaw_rad), 6),
+                    half_extents_m=tuple(round(v, 6) for v in area.half_extents_m),
+                ),
             )
         },
         created=datetime.now().isoformat(timespec="seconds"),
@@ -99,6 +106,7 @@ def summary(result: CalibrationResult, path: Path | None) -> dict:
         "marker_offset_tcp_m": result.fit.offset_m.tolist(),
         "marker_offset_design_m": result.design.marker_in_tcp().tolist(),
         "offset_observability": result.fit.observability,
+        "offset_found": list(result.offset_free),
         "orientation_vs_svd_deg": result.orientation_vs_svd_deg,
         "jackknife_camera_mm": _opt_mm(result.spread_camera_m),
         "jackknife_floor_mm": _opt_mm(result.spread_floor_m),
@@ -133,9 +141,10 @@ def print_result(result: CalibrationResult, path: Path | None) -> None:
         highlight=False,
     )
     off, design = result.fit.offset_m, result.design.marker_in_tcp()
+    how = "" if result.offset_free[0] else "; its height from the grasp"
     console.print(
         f"marker on the tool: {_mm(off)} mm (design {_mm(design)}), "
-        f"observability {result.fit.observability:.2f}",
+        f"observability {result.fit.observability:.2f}{how}",
         highlight=False,
     )
     c2w = result.camera_to_world
@@ -205,7 +214,7 @@ def calibrate(
         err_console.print(f"[bold red]calibration failed:[/] {exc}", highlight=False)
         raise typer.Exit(1) from None
     path = out or calibration_path(camera)
-    save_calibration(to_file(result, camera, spec.name), path)
+    save_calibration(to_file(result, camera, spec.name, model), path)
     if as_json:
         typer.echo(json.dumps(summary(result, path), indent=2))
     else:

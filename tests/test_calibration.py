@@ -187,6 +187,30 @@ def test_the_fit_finds_an_unknown_marker_offset_on_the_tool() -> None:
     assert plain.rms_m > 2 * got.fit.rms_m
 
 
+def test_the_offset_fit_keeps_the_components_it_is_given() -> None:
+    """Turns about one axis only (a tool kept pointing down): the offset along that axis is
+    not observable, so it is given; the other two are found."""
+    rng = np.random.default_rng(11)
+    r, t = rpy_to_matrix((math.pi, 0.02, 1.5)), np.array([0.25, 0.85, 1.45])
+    offset = np.array([-0.0141, 0.0012, -0.1508])
+    poses = np.tile(np.eye(4), (8, 1, 1))
+    down = np.array([[0, 0, 1], [1, 0, 0], [0, 1, 0.0]]).T
+    for i in range(8):
+        yaw = math.radians(rng.uniform(-60, 60))
+        poses[i, :3, :3] = rpy_to_matrix((0, 0, yaw)) @ down  # turns about the approach
+        poses[i, :3, 3] = rng.uniform([-0.2, 0.5, 0.6], [0.2, 0.8, 0.8])
+    marker = poses[:, :3, 3] + np.einsum("nij,j->ni", poses[:, :3, :3], offset)
+    cam = (marker - t) @ r + rng.normal(0, 0.0003, marker.shape)
+    guess = np.array([offset[0], 0.0, -0.15])  # the height known, the rest a design guess
+    with pytest.raises(CalibrationError, match="varies too little"):
+        fit_rigid_tool_offset(cam, poses, guess)  # (all three: the height is not seen)
+    got = fit_rigid_tool_offset(cam, poses, guess, free=(False, True, True))
+    assert got.offset_m[0] == offset[0]
+    np.testing.assert_allclose(got.offset_m[1:], offset[1:], atol=0.001)
+    assert rotation_angle_deg(got.fit.rotation, r) < 0.2
+    assert np.linalg.norm(got.fit.translation_m - t) < 0.003
+
+
 def test_the_offset_fit_refuses_poses_that_never_turn_the_tool() -> None:
     rng = np.random.default_rng(9)
     poses = _tool_poses(rng, 8, 0.0)

@@ -23,6 +23,7 @@ import msgspec
 import numpy as np
 import yaml
 
+from services.calibration.correction import ObliqueCorrection, SafeArea
 from services.calibration.rigid import MIN_PAIRS
 from services.common.yamlio import (
     FieldProblem,
@@ -108,6 +109,11 @@ class ObliqueSpec(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     coefficients: list[float]  # radial shift = sum c_k r^k, k = 1..
     grasps: int = 0  # how many calibration grasps it was fitted from
 
+    def correction(self) -> ObliqueCorrection:
+        return ObliqueCorrection(
+            center_xy_m=self.center_xy_m, coefficients=tuple(self.coefficients)
+        )
+
     def __post_init__(self) -> None:
         _finite("center_xy_m", *self.center_xy_m)
         if not (1 <= len(self.coefficients) <= 3):
@@ -116,14 +122,24 @@ class ObliqueSpec(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
 
 
 class SafeAreaSpec(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """Where the gripper's centre may go (correction.py SafeArea), in the area's robot frame."""
+
     center_xy_m: tuple[float, float]
     yaw_deg: float
     half_extents_m: tuple[float, float]
 
     def __post_init__(self) -> None:
         _finite("center_xy_m", *self.center_xy_m)
+        _finite("yaw_deg", self.yaw_deg)
         if not all(h > 0 and math.isfinite(h) for h in self.half_extents_m):
             raise FieldProblem(("half_extents_m",), "half_extents_m must be positive")
+
+    def area(self) -> SafeArea:
+        return SafeArea(
+            center_xy_m=self.center_xy_m,
+            yaw_rad=math.radians(self.yaw_deg),
+            half_extents_m=self.half_extents_m,
+        )
 
 
 class AreaCalibration(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):

@@ -6,6 +6,7 @@ the tool found alongside) gives the camera -> UR base transform."""
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -17,13 +18,16 @@ from services.arm.messages import ArmReply
 from services.bus import keys
 from services.bus.messages import Ack, CaptureRequest, RGBDFrame
 from services.bus.rpc import RpcError, call
+from services.calibration.correction import SafeArea, container_safe_area
 from services.calibration.marker import detector, find_marker
 from services.calibration.rigid import (
+    MIN_OBSERVABILITY,
     MIN_PAIRS,
     CalibrationError,
     ToolOffsetFit,
     fit_rigid_tool_offset,
     jackknife_spread_m,
+    offset_observability,
     orientation_transform,
     rotation_angle_deg,
 )
@@ -43,9 +47,11 @@ class CalibrationConfig:
     poses: int = 8
     frames_per_pose: int = 3
     move_duration_s: float = 2.5
-    # The bar turned by up to this from pointing away from the arm, and tilted about the
-    # closing axis and about itself: the marker's offset on the tool is found from these
-    # turns (at 25 / 12 deg it was 3.4 mm off, at 60 / 15 deg within 1 mm, measured).
+    # The bar turned by up to this from pointing away from the arm and tilted about the
+    # closing axis and along itself: the marker's offset on the tool (where the grasp left
+    # the bar) is found from these turns. Where they tell its height in the grip too
+    # little (at 0 tilt, or at 5 poses), the height is taken from where the TCP closed on
+    # the bar as it lay on the table.
     yaw_deg: float = 60.0
     tilt_deg: float = 15.0
 
@@ -78,6 +84,7 @@ class CalibrationResult:
     orientation: np.ndarray  # averaged relative rotations (camera -> UR base)
     # Jackknife standard errors (m) of the camera's position and of a point on the
     # container's floor under it, as mapped into the robot frame (None with 5 pairs).
+    offset_free: tuple[bool, bool, bool] = (True, True, True)  # which were found (x, y, z)
     spread_camera_m: float | None = None
     spread_floor_m: float | None = None
     timings_s: dict[str, float] = field(default_factory=dict)
@@ -97,6 +104,23 @@ class CalibrationResult:
             [m.tcp_to_arm_base[:3, :3] @ self.fit.offset_m + m.tcp_to_arm_base[:3, 3]
              for m in self.measurements]
         )  # fmt: skip
+
+    def safe_area(self, model: RobotDescription) -> SafeArea:
+        """The container's safe area for the gripper's centre (stage 2 of the stock task's
+        correction) in the UR base frame, for a grasp at any yaw: the inside (from the
+        scene file) shrunk by the palm's half diagonal and 5 mm."""
+        box = self.site.container
+        base_inv = np.linalg.inv(self.arm_base_to_world)
+        c = base_inv @ np.array([*self.site.container_center_xy_m, 0.0, 1.0])
+        base_yaw = math.atan2(self.arm_base_to_world[1, 0], self.arm_base_to_world[0, 0])
+        length, width = model.gripper.palm_size_m
+        diagonal = math.hypot(length, width)
+        return container_safe_area(
+            center_xy_m=(float(c[0]), float(c[1])),
+            yaw_rad=self.site.container_yaw_rad - base_yaw,
+            inner_size_m=(box.size_m[0] - 2 * box.wall_m, box.size_m[1] - 2 * box.wall_m),
+            gripper_size_m=(diagonal, diagonal),
+        )
 
     @property
     def orientation_vs_svd_deg(self) -> float:
@@ -132,7 +156,8 @@ def _pose(p: np.ndarray, r: np.ndarray) -> np.ndarray:
     return m
 
 
-def _take_bar(robot: BusRobot, site: Site, cfg: CalibrationConfig) -> None:
+def _take_bar(robot: BusRobot, site: Site, cfg: CalibrationConfig) -> np.ndarray:
+    """Take the bar; returns the TCP's pose (FK) as the fingers closed on it."""
     r = top_down_tcp(site.bar_yaw_rad)
     grip = np.array([*site.grip_xy_m, site.grip_z_m])
     robot.gripper(robot.model.gripper.max_opening_m)
@@ -141,7 +166,9 @@ def _take_bar(robot: BusRobot, site: Site, cfg: CalibrationConfig) -> None:
     state = robot.gripper(0.0).effector
     if state is None or not state.holding:
         raise MoveFailed("the gripper closed on nothing: the bar is not where it should wait")
+    gripped = robot.tcp_to_world(robot.still_joints())
     robot.move_tcp(_pose(grip + [0, 0, LIFT_M], r), cfg.move_duration_s)
+    return gripped
 
 
 def _put_bar_back(robot: BusRobot, site: Site, cfg: CalibrationConfig) -> None:
@@ -192,11 +219,13 @@ def run_calibration(
         say("driving to the container's table")
         robot.drive(*site.base_pose)
         say("taking the calibration bar")
-        _take_bar(robot, site, cfg)
+        gripped = _take_bar(robot, site, cfg)
         timings["setup_s"] = time.monotonic() - t0
         base = robot.arm_base_to_world(robot.joints())
         arm_xy = base[:2, 3]
+        # The marker above the TCP: the bar's top where it lay, from the TCP's height then.
         offset0 = design.marker_in_tcp()
+        offset0[0] = gripped[2, 3] - (site.grip_z_m + design.marker_z_m)
         measurements, missed = [], []
         t1 = time.monotonic()
         shown = show_poses(
@@ -235,7 +264,10 @@ def run_calibration(
         )
     cam = np.array([m.marker_camera_m for m in measurements])
     tools = np.array([m.tcp_to_arm_base for m in measurements])
-    fit = fit_rigid_tool_offset(cam, tools, offset0)
+    free = (True, True, True)
+    if offset_observability(tools, free) < MIN_OBSERVABILITY:
+        free = (False, True, True)  # the height from the grasp
+    fit = fit_rigid_tool_offset(cam, tools, offset0, free=free)
     robot_rot = np.array([t[:3, :3] @ MARKER_IN_TCP_ROT for t in tools])
     camera_rot = np.array([m.marker_rotation_camera for m in measurements])
     spread = [None, None]
@@ -245,7 +277,7 @@ def run_calibration(
         )
         floor_cam = np.linalg.inv(fit.fit.matrix) @ floor
         probes = np.array([np.zeros(3), floor_cam[:3]])
-        spread = [float(v) for v in jackknife_spread_m(cam, tools, offset0, probes)]
+        spread = [float(v) for v in jackknife_spread_m(cam, tools, offset0, probes, free=free)]
     timings["total_s"] = time.monotonic() - t0
     return CalibrationResult(
         site=site,
@@ -255,6 +287,7 @@ def run_calibration(
         fit=fit,
         arm_base_to_world=base,
         orientation=orientation_transform(camera_rot, robot_rot),
+        offset_free=free,
         spread_camera_m=spread[0],
         spread_floor_m=spread[1],
         timings_s=timings,

@@ -164,47 +164,67 @@ class ToolOffsetFit:
 MIN_OBSERVABILITY = 0.02
 
 
+def _offset_equations(q: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    a = np.concatenate([np.tile(np.eye(3), (len(q), 1, 1)), -q[:, :, mask]], axis=2)
+    return a.reshape(3 * len(q), -1)
+
+
+def offset_observability(
+    tool_to_robot: np.ndarray, free: tuple[bool, bool, bool] = (True, True, True)
+) -> float:
+    """How well the tool poses [N, 4, 4] tell a marker's offset on the tool (its ``free``
+    components) from the transform's translation: the smallest over the largest singular
+    value of the linear equations t - Q_i o = ... (0: not at all; the tool never turned)."""
+    q = np.asarray(tool_to_robot, float)[:, :3, :3]
+    s = np.linalg.svd(_offset_equations(q, np.asarray(free, bool)), compute_uv=False)
+    return float(s[-1] / s[0])
+
+
 def fit_rigid_tool_offset(
     camera_m: np.ndarray,
     tool_to_robot: np.ndarray,
     offset0_m: np.ndarray,
     *,
+    free: tuple[bool, bool, bool] = (True, True, True),
     min_pairs: int = MIN_PAIRS,
     iterations: int = 200,
     tol_m: float = 1e-8,
 ) -> ToolOffsetFit:
     """Camera -> robot from marker points ``camera_m`` [N, 3] seen by the camera and the tool
     poses ``tool_to_robot`` [N, 4, 4] that carried the marker at one unknown offset in the
-    tool frame (``offset0_m``: a first guess, e.g. the design's). Minimises
-    sum |R p_i + t - (P_i + Q_i o)|^2 over R, t and o by alternating the SVD fit (given o) and
-    the linear least squares for (t, o) (given R); each step lowers the same sum.
+    tool frame (``offset0_m``: a first guess, e.g. the design's; the components not ``free``
+    are kept as given). Minimises sum |R p_i + t - (P_i + Q_i o)|^2 over R, t and the free
+    part of o by alternating the SVD fit (given o) and the linear least squares for (t, o)
+    (given R); each step lowers the same sum.
 
     Raises :class:`CalibrationError` when the tool's orientations vary too little for the
-    offset to be found (it would trade off against t): vary them, or use :func:`fit_rigid`
-    with a known offset."""
+    free offset to be found (it would trade off against t): turn the tool more, or give
+    the offset (``free`` all False is the plain :func:`fit_rigid` at ``offset0_m``)."""
     cam = _points("camera points", camera_m)
     poses = np.asarray(tool_to_robot, float)
     if poses.shape != (len(cam), 4, 4):
         raise CalibrationError(f"need one [4, 4] tool pose per point, got shape {poses.shape}")
+    mask = np.asarray(free, bool)
     q, p = poses[:, :3, :3], poses[:, :3, 3]
-    a = np.concatenate([np.tile(np.eye(3), (len(cam), 1, 1)), -q], axis=2).reshape(-1, 6)
-    s = np.linalg.svd(a, compute_uv=False)
-    observability = float(s[-1] / s[0])
+    o = np.asarray(offset0_m, float).reshape(3).copy()
+    a = _offset_equations(q, mask)
+    observability = offset_observability(poses, free)
     check_spread("camera points", cam, min_pairs)
-    if observability < MIN_OBSERVABILITY:
+    if mask.any() and observability < MIN_OBSERVABILITY:
         raise CalibrationError(
             f"the tool's orientation varies too little between the poses to find the marker's "
             f"offset on it (observability {observability:.3f} < {MIN_OBSERVABILITY}): turn "
-            "and tilt the tool between the poses, or give the offset"
+            "the tool more between the poses, or give the offset"
         )
-    o = np.asarray(offset0_m, float).reshape(3)
     fit = fit_rigid(cam, p + np.einsum("nij,j->ni", q, o), min_pairs=min_pairs)
     it = 0
-    while it < iterations:
+    while mask.any() and it < iterations:
         it += 1
-        b = (p - cam @ fit.rotation.T).reshape(-1)
+        fixed = np.einsum("nij,j->ni", q[:, :, ~mask], o[~mask])
+        b = (p + fixed - cam @ fit.rotation.T).reshape(-1)
         sol, *_ = np.linalg.lstsq(a, b, rcond=None)  # t - Q_i o = P_i - R p_i
-        o_new = sol[3:]
+        o_new = o.copy()
+        o_new[mask] = sol[3:]
         fit = fit_rigid(cam, p + np.einsum("nij,j->ni", q, o_new), min_pairs=min_pairs)
         moved = np.linalg.norm(o_new - o)
         o = o_new
@@ -218,6 +238,8 @@ def jackknife_spread_m(
     tool_to_robot: np.ndarray,
     offset0_m: np.ndarray,
     probes_camera_m: np.ndarray,
+    *,
+    free: tuple[bool, bool, bool] = (True, True, True),
 ) -> np.ndarray:
     """How far the fit's mapping of camera points ``probes_camera_m`` [K, 3] moves when one
     pair at a time is left out: the jackknife estimate of its standard error (3D, metres,
@@ -231,7 +253,7 @@ def jackknife_spread_m(
     mapped = []
     for i in range(n):
         keep = np.arange(n) != i
-        f = fit_rigid_tool_offset(cam[keep], poses[keep], offset0_m)
+        f = fit_rigid_tool_offset(cam[keep], poses[keep], offset0_m, free=free)
         mapped.append(f.fit.apply(probes))
     mapped = np.array(mapped)  # [N, K, 3]
     dev = mapped - mapped.mean(0)

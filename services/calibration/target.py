@@ -227,14 +227,15 @@ def show_poses(
     arm_xy_m: np.ndarray,
     heights_m: tuple[float, float] = (0.62, 0.78),
     reach_xy_m: tuple[float, float] = (0.13, 0.08),
-    yaw_deg: float = 25.0,
-    tilt_deg: float = 12.0,
+    yaw_deg: float = 60.0,
+    tilt_deg: float = 0.0,
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """``n`` marker goals over the container (position, bar rotation), spread by a Halton
     sequence: the marker within ``reach_xy_m`` of the container's centre (its own axes) at
     ``heights_m``, the bar turned by up to ``yaw_deg`` from pointing away from the arm and
-    tilted by up to ``tilt_deg`` about the closing axis and about itself (so that the
-    marker's offset on the tool can be found). Returns (marker xyz, TCP rotation) pairs."""
+    tilted by up to ``tilt_deg`` about the closing axis and about itself (the turns let the
+    marker's offset on the tool be found), in the order of the turn. Returns (marker xyz,
+    TCP rotation) pairs."""
     if n < 1:
         raise CalibrationError(f"need at least one pose, got {n}")
     out = []
@@ -247,6 +248,9 @@ def show_poses(
         away = math.atan2(xy[1] - arm_xy_m[1], xy[0] - arm_xy_m[0])
         r = top_down_tcp(away + math.radians(yaw_deg * u[3]))
         # Tilts in the TCP's own axes: about the closing axis (y) and along the bar (z).
+        # (Of the designs measured, this one's first poses tilt mostly one way; designs
+        # that tilt every way at every pose count put the camera 2-3 times farther off:
+        # the bar turns a little in the fingers, differently as the load changes.)
         r = r @ rot_y(math.radians(tilt_deg * u[4])) @ rot_z(math.radians(tilt_deg * u[5]))
         out.append((u[3], np.array([xy[0], xy[1], z]), r))
     # In the order of the bar's turn: the wrist turns one way, a little at each pose.

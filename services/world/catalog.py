@@ -232,6 +232,9 @@ class ObjectModel(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     face_surfaces: dict[str, str] = {}
     parts: list[Part]
     markers: list[MarkerSpec] = []
+    # A calibration target (the robot's tool, not for sale): the store rule's marker area per
+    # product does not bind it.
+    calibration_target: bool = False
     # The resting postures other than its default one that it is found in (a scene's
     # non-default objects are drawn from these, in this order). A posture left out rests and
     # looks as the default one does: a can or a box upside down stands as it should, a can
@@ -255,7 +258,7 @@ class ObjectModel(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
             if name not in SURFACES:
                 raise ValueError(f"{where}: no surface {name!r} (known: {', '.join(SURFACES)})")
         printed = sum(m.printed_area_m2 for m in self.markers)
-        if printed > MARKER_AREA_LIMIT_M2 + 1e-12:
+        if printed > MARKER_AREA_LIMIT_M2 + 1e-12 and not self.calibration_target:
             raise FieldProblem(
                 ("markers",),
                 f"markers: {printed * 1e6:.0f} mm^2 printed (quiet zones included) is over the "

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+import msgspec
 import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
@@ -235,8 +236,17 @@ def test_the_store_products_are_shaped_as_the_real_ones() -> None:
     assert Shape.CONVEX in shapes["lunch_box"]
     for name, model in objects.items():
         printed = sum(m.printed_area_m2 for m in model.markers)
-        assert printed <= 400e-6, name
+        assert printed <= 400e-6 or model.calibration_target, name
     dictionaries = {(m.dictionary, m.side_m) for model in objects.values() for m in model.markers}
     assert {("DICT_6X6_250", 0.008), ("DICT_6X6_250", 0.006), ("DICT_4X4_50", 0.006)} <= (
         dictionaries
     )
+
+
+def test_the_marker_rule_binds_products_not_a_calibration_target() -> None:
+    bar = load_catalog().objects["calibration_bar"]
+    assert bar.calibration_target and sum(m.printed_area_m2 for m in bar.markers) > 400e-6
+    spec = msgspec.to_builtins(bar)
+    spec.pop("calibration_target")
+    with pytest.raises(msgspec.ValidationError, match="400 mm"):
+        msgspec.convert(spec, type(bar))

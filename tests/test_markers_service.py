@@ -55,7 +55,7 @@ def test_the_wrist_camera_locates_the_middle_tiers_products_by_their_markers() -
         req = MarkersRequest(
             products=[ProductMarkers.of(p) for p in table.products],
             camera="wrist",
-            window_s=3.0,  # the paper's; the frames stop it first
+            window_s=30.0,  # the 8 frames stop it first, however slowly the sim runs
             max_frames=8,  # a 30 px marker's yaw and pitch scatter ~3 deg a frame
             facing_xy=(float(front[0]), float(front[1])),  # the shelf's front, from the map
         )

@@ -25,6 +25,7 @@ from services.bus.rpc import RpcError, call
 from services.robots import by_name
 from services.robots.description import JointGroup
 from services.robots.ur5e import UR5E
+from services.world.geometry import part_points
 
 SCENE = """
 name: ur5e_check
@@ -181,14 +182,18 @@ def test_the_two_slider_gripper_lifts_a_box(arm) -> None:
     host, session = arm
     juice = next(iter(host.world.objects.values()))[1]  # (the scene's only object)
     x, y, z0 = juice.pose.p
-    top = z0 + 0.06  # (120 mm tall, centred)
+    # The carton's extents from the catalog: its top (the sealed fin) and its body's width
+    # across the fingers (the body's walls, below the gable roof, are what they close on).
+    pts = np.concatenate([part_points(p) for p in host.world.catalog.objects["juice"].parts])
+    top = z0 + pts[:, 2].max()
+    body_m = float(np.ptp(pts[:, 1]))
     opened = _effector(session, "gripper", EffectorAction.RELEASE).effector
     assert opened.opening_m == pytest.approx(0.085, abs=0.003) and not opened.holding
     assert _move(session, [x, y, top + 0.12], 2.5).ok
     down = _move(session, [x, y, top - 0.03], 1.5)
     assert down.ok, down.reason
     closed = _effector(session, "gripper", EffectorAction.GRIP, 0.0).effector
-    assert closed.holding and closed.opening_m == pytest.approx(0.040, abs=0.004)  # its 40 mm
+    assert closed.holding and closed.opening_m == pytest.approx(body_m, abs=0.004)
     lifted = _move(session, [x, y, top - 0.03 + 0.10], 2.0)
     assert lifted.ok and lifted.effector.holding
     time.sleep(0.5)

@@ -134,12 +134,14 @@ def slide_board(
         gap = "?" if closed is None else f"{closed.opening_m * 1000:.0f} mm"
         _back_off(robot, at, out, grip)
         return SlideResult(ok=False, reason=f"the fingers closed on nothing (at {gap})")
-    start = motion.hand()[0][:3, 3]
+    robot.fresh_state()  # the hand from a joint state published after this point, not one
+    start = motion.hand()[0][:3, 3]  # seen before (a loaded machine delivers states late)
     along = distance_m * out
     r = robot.move_path(
         line_poses(at, along, grip.step_m),
         duration_s=max(abs(distance_m) / grip.speed_m_s, 0.5),
     )
+    robot.fresh_state()
     moved = float((motion.hand()[0][:3, 3] - start) @ out)
     holding = robot.holding()
     result = SlideResult(ok=r.ok and holding, moved_m=moved, grip_m=closed.opening_m)

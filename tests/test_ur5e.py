@@ -285,10 +285,10 @@ def test_a_urscript_program_moves_the_arm_and_reports_where_the_tcp_ended(arm) -
     first = _script(session, f"def go():\n  movej([{ready}], a=1.4, v=1.05)\nend\n")
     assert first.ok, first.error
     np.testing.assert_allclose(_arm_q(session), [0.0, -1.2, 1.6, -1.97, -1.5708, 0.0], atol=0.01)
-    x, y, z, rx, ry, rz = first.final_tcp_pose
     down = (
         "def down():\n"
         "  p0 = get_actual_tcp_pose()\n"
+        '  textmsg("from ", p0)\n'
         "  movel(pose_add(p0, p[0, 0, -0.05, 0, 0, 0]), a=0.5, v=0.1)\n"
         '  textmsg("at ", get_actual_tcp_pose())\n'
         "end\n"
@@ -296,9 +296,13 @@ def test_a_urscript_program_moves_the_arm_and_reports_where_the_tcp_ended(arm) -
     second = _script(session, down)
     assert second.ok, second.error
     assert second.motions == second.motions_done == 1
-    # Within the arm service's settle tolerance (5 mrad per joint: a few mm at the hand).
+    assert len(second.messages) == 2 and second.messages[1].startswith("at p[")
+    x, y, z = [float(v) for v in second.messages[0].removeprefix("from p[").split(",")[:3]]
+    # Where the first program ended, within the settle tolerance (5 mrad per joint: a few
+    # mm at the hand; the arm may still have been settling when it reported).
+    np.testing.assert_allclose(first.final_tcp_pose[:3], [x, y, z], atol=0.01)
+    # 5 cm down from where the second one started, within the same tolerance.
     np.testing.assert_allclose(second.final_tcp_pose[:3], [x, y, z - 0.05], atol=0.005)
-    assert second.messages and second.messages[0].startswith("at p[")
 
 
 def test_after_set_tcp_a_programs_poses_are_the_suction_pads(arm) -> None:

@@ -48,6 +48,7 @@ class BoardGrip:
     above_m: float = 0.06
     speed_m_s: float = 0.05  # along the slide
     step_m: float = 0.01  # between a path's poses
+    finish_tol_m: float = 0.003  # a pull or push short of its distance by more: finish it
 
     def __post_init__(self) -> None:
         for name in ("opening_m", "short_m", "approach_m", "above_m", "speed_m_s", "step_m"):
@@ -141,16 +142,23 @@ def slide_board(
         line_poses(at, along, grip.step_m),
         duration_s=max(abs(distance_m) / grip.speed_m_s, 0.5),
     )
+    end = at.copy()
+    end[:3, 3] += along
     robot.fresh_state()
     moved = float((motion.hand()[0][:3, 3] - start) @ out)
+    if r.ok and abs(distance_m - moved) > grip.finish_tol_m:
+        # The arm service reports a motion done once the hand stops; against the board's
+        # friction the drive can still be closing the last centimetres then (measured: 0.143
+        # and 0.183 of a 0.20 m pull in loaded runs). Command the rest and measure again.
+        r = robot.move_path([end], duration_s=max(abs(distance_m - moved) / grip.speed_m_s, 0.5))
+        robot.fresh_state()
+        moved = float((motion.hand()[0][:3, 3] - start) @ out)
     holding = robot.holding()
     result = SlideResult(ok=r.ok and holding, moved_m=moved, grip_m=closed.opening_m)
     if not r.ok:
         result.reason = f"along the slide: {r.reason}"
     elif not holding:
         result.reason = "the bar slipped out of the fingers on the way"
-    end = at.copy()
-    end[:3, 3] += along
     _back_off(robot, end, out, grip)
     return result
 

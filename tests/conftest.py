@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import textwrap
 from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
@@ -16,6 +19,32 @@ from services.bus.config import BusConfig, Mode, free_tcp_endpoint, open_session
 if TYPE_CHECKING:  # SAPIEN loads slowly: only the tests that run a sim host import it
     from services.bus.service import Service
     from services.sim.host import SimHost
+
+
+_CHILD = "STOWBOT_ISOLATED_CHILD"
+
+
+def pytest_pyfunc_call(pyfuncitem: pytest.Function) -> bool | None:
+    """A test marked ``isolated`` runs in a pytest process of its own (its outcome and, on a
+    failure, its output's end reported here). For tests that build and drop SAPIEN render
+    scenes in the test process itself, as the benches do: a crash in the renderer's native
+    code then fails that test alone instead of taking the whole run down with it (SAPIEN's
+    maintainers advise rendering in a process of its own; a CI run died of a segfault right
+    after the benches' scenes, which no local run reproduced)."""
+    if pyfuncitem.get_closest_marker("isolated") is None or os.environ.get(_CHILD):
+        return None
+    config = pyfuncitem.config
+    child = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", pyfuncitem.nodeid],
+        cwd=config.rootpath,
+        env={**os.environ, _CHILD: "1"},
+        capture_output=True,
+        text=True,
+    )
+    if child.returncode != 0:
+        tail = (child.stdout + child.stderr)[-6000:]
+        pytest.fail(f"in its own process: exit code {child.returncode}\n{tail}", pytrace=False)
+    return True
 
 
 @pytest.fixture

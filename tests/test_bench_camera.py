@@ -11,6 +11,7 @@ from cli.bench.camera import cameras_table, noise_table, physics_table
 
 
 @pytest.mark.render
+@pytest.mark.isolated  # builds, renders and drops the store world in its process
 def test_the_camera_bench_times_each_camera_and_the_physics() -> None:
     ticks: list[int] = []
     figures = measure_camera(frames=1, scale=0.1, sim_s=0.05, done=lambda: ticks.append(1))

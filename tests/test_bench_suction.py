@@ -6,11 +6,14 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from rich.console import Console
 
 from bench.suction import MOVE_M, Scatter, marker_picks, offset_trials, pick, setup_product
 from cli.bench.suction import figures_json, offsets_table, picks_table, verdicts
 from services.sim.suction import VacuumState
+
+pytestmark = pytest.mark.isolated  # each builds and drops SAPIEN scenes in its process
 
 
 def test_the_lunch_box_is_held_centred_and_left_20_mm_off_then_the_tables_print() -> None:

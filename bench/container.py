@@ -13,14 +13,19 @@ at the true pose for the centres and widths).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from services.perception.container_columns import locate_items
 from services.perception.container_layout import ContainerLayout, container_layout
+
+if TYPE_CHECKING:
+    from services.calibration.file import CalibrationFile
 
 SCENE = "store_stock"
 CAMERA = "container_top"
@@ -38,6 +43,9 @@ class FrameRecord:
     step: int
     score: object  # services.evaluator.container.FrameScore
     segment_ms: float
+    # With a calibration: the same frame's items after its oblique correction (the score
+    # above: measured through the calibrated camera pose, uncorrected).
+    corrected: object | None = None
     render_s: float
 
 
@@ -45,6 +53,7 @@ class FrameRecord:
 class ContainerFigures:
     seeds: list[int]
     frames: list[FrameRecord] = field(default_factory=list)
+    calibration: str | None = None  # the calibration file the frames were measured through
 
     def ious(self) -> np.ndarray:
         return np.array([v for f in self.frames for v in f.score.ious])
@@ -83,8 +92,13 @@ def measure_container(
     max_frames: int = 20,
     knock_over: bool = True,
     done: Callable[[], None] = lambda: None,
+    calibration: CalibrationFile | None = None,
+    area: str = "container",
 ) -> tuple[ContainerFigures, ContainerLayout]:
-    """Render, locate and score the container's frames of every seed (module docstring)."""
+    """Render, locate and score the container's frames of every seed (module docstring).
+    With a ``calibration`` (``stowbot calibrate``), frames are measured through its camera
+    pose instead of the installed one, and scored again after its oblique correction."""
+    from services.calibration.correction import correct_world_points
     from services.camera.driver import CameraDriver
     from services.evaluator.container import score_frame, true_items
     from services.sim.world import build_world, settle
@@ -118,17 +132,31 @@ def measure_container(
             render_s = time.perf_counter() - t0
             names = [n for q in queues.values() for n in q] + lying
             truth = true_items(world, driver.entity_ids(), yaw, names)
+            camera_xy = frame.camera_to_world[:2, 3]
+            if calibration is not None:
+                frame = dataclasses.replace(
+                    frame, camera_to_world=calibration.camera_to_world.matrix
+                )
             t0 = time.perf_counter()
             result = locate_items(frame, layout)
             ms = 1e3 * (time.perf_counter() - t0)
-            camera_xy = frame.camera_to_world[:2, 3]
+            score = score_frame(result, truth, layout, camera_xy)
+            corrected = None
+            if calibration is not None:
+                area = calibration.areas[area]
+                oblique = None if area.oblique is None else area.oblique.correction()
+                w2r = calibration.world_to_robot(area)
+                for item in result.items:
+                    item.centre_m = correct_world_points(item.centre_m, w2r, oblique)[0]
+                corrected = score_frame(result, truth, layout, camera_xy)
             figures.frames.append(
                 FrameRecord(
                     seed=seed,
                     step=step,
-                    score=score_frame(result, truth, layout, camera_xy),
+                    score=score,
                     segment_ms=ms,
                     render_s=render_s,
+                    corrected=corrected,
                 )
             )
             done()

@@ -18,20 +18,30 @@ from typing import Annotated
 
 import numpy as np
 import typer
+import yaml
 from rich.console import Console
 from rich.table import Table
 
 from cli.errors import config_errors, err_console
 from cli.stack import Stack
+from services.calibration.correction import ObliqueCorrection
 from services.calibration.file import (
     AreaCalibration,
     BasePose,
     CalibrationFile,
+    ObliqueSpec,
     PointPair,
     SafeAreaSpec,
     Transform,
     calibration_path,
     save_calibration,
+)
+from services.calibration.oblique import (
+    OBLIQUE_SET,
+    ObliqueRun,
+    fit_run,
+    run_oblique,
+    with_oblique_set,
 )
 from services.calibration.procedure import (
     CalibrationConfig,
@@ -40,16 +50,33 @@ from services.calibration.procedure import (
     wait_ready,
 )
 from services.calibration.rigid import MIN_PAIRS, CalibrationError
-from services.calibration.robot import MoveFailed
+from services.calibration.robot import BusRobot, MoveFailed
 from services.calibration.target import calibration_site, scene_with_target
+from services.perception.container_layout import container_layout
 from services.robots import by_name
 from services.world.spec import load_scene
 
 console = Console()
 
 
-def to_file(result: CalibrationResult, camera: str, scene: str, model) -> CalibrationFile:
+def to_file(
+    result: CalibrationResult,
+    camera: str,
+    scene: str,
+    model,
+    oblique: tuple[ObliqueCorrection, int] | None = None,
+) -> CalibrationFile:
+    """The calibration file of a run; ``oblique``: the correction fitted from its calibration
+    grasps and how many."""
     fit = result.fit.fit
+    spec = None
+    if oblique is not None:
+        corr, n = oblique
+        spec = ObliqueSpec(
+            center_xy_m=tuple(round(float(v), 6) for v in corr.center_xy_m),
+            coefficients=[round(float(c), 9) for c in corr.coefficients],
+            grasps=n,
+        )
     area = result.safe_area(model)
     pairs = [
         PointPair(
@@ -75,6 +102,7 @@ def to_file(result: CalibrationResult, camera: str, scene: str, model) -> Calibr
                 residual_rms_mm=round(float(np.sqrt(np.mean(res**2))), 4),
                 residual_max_mm=round(float(res.max()), 4),
                 orientation=Transform.of(_with_rotation(result.orientation)).rotation,
+                oblique=spec,
                 safe_area=SafeAreaSpec(
                     center_xy_m=tuple(round(v, 6) for v in area.center_xy_m),
                     yaw_deg=round(math.degrees(area.yaw_rad), 6),
@@ -164,6 +192,66 @@ def print_result(result: CalibrationResult, path: Path | None) -> None:
         console.print(f"wrote {path}", soft_wrap=True, highlight=False)
 
 
+def _radius_mm(p: np.ndarray, center: np.ndarray) -> float:
+    return float(np.linalg.norm(p[:2] - center)) * 1000
+
+
+def oblique_json(run: ObliqueRun, corr: ObliqueCorrection) -> dict:
+    c = run.center_xy_m
+    return {
+        "grasps": [
+            {
+                "measured_before_m": g.before_m.tolist(),
+                "measured_after_m": g.measured_m.tolist(),
+                "tcp_m": g.tcp_m.tolist(),
+                "axis": g.axis.tolist(),
+                "distance_from_centre_mm": _radius_mm(g.measured_m, c),
+                "error_along_axis_mm": g.error_m * 1000,
+            }
+            for g in run.grasps
+        ],
+        "skipped": run.skipped,
+        "center_xy_m": c.tolist(),
+        "coefficients": list(corr.coefficients),
+        "rms_before_mm": corr.rms_before_m * 1000,
+        "rms_after_mm": corr.rms_after_m * 1000,
+    }
+
+
+def print_oblique(run: ObliqueRun, corr: ObliqueCorrection) -> None:
+    c = run.center_xy_m
+    table = Table(
+        title="Calibration grasps: error along the closing axis (mm)", title_justify="left"
+    )
+    table.add_column("grasp", justify="right")
+    table.add_column("from centre", justify="right")
+    table.add_column("moved by grasp", justify="right")
+    table.add_column("error", justify="right")
+    table.add_column("corrected", justify="right")
+    for i, g in enumerate(run.grasps):
+        moved = (g.before_m[:2] - g.tcp_m[:2]) @ g.axis * 1000
+        fixed = (corr.apply(g.measured_m[:2]) - g.tcp_m[:2]) @ g.axis * 1000
+        table.add_row(
+            str(i + 1),
+            f"{_radius_mm(g.measured_m, c):.0f}",
+            f"{moved:+.1f}",
+            f"{g.error_m * 1000:+.1f}",
+            f"{fixed:+.1f}",
+        )
+    console.print(table)
+    for why in run.skipped:
+        console.print(f"[yellow]skipped[/] {why}", highlight=False)
+    coeffs = ", ".join(
+        f"{v * 1000:.2f} mm/m" if k == 0 else f"{v:.4f}" for k, v in enumerate(corr.coefficients)
+    )
+    console.print(
+        f"oblique correction: shift {coeffs} of the distance from the camera's centre; "
+        f"RMS {corr.rms_before_m * 1000:.2f} -> {corr.rms_after_m * 1000:.2f} mm "
+        f"({len(run.grasps)} grasps)",
+        highlight=False,
+    )
+
+
 def calibrate(
     camera: Annotated[str, typer.Argument(help="A fixed camera of the scene (container_top).")],
     scene: Annotated[str, typer.Option(help="Scene name or YAML path.")] = "store",
@@ -171,6 +259,15 @@ def calibrate(
         int, typer.Option(help=f"Poses to show the marker in (at least {MIN_PAIRS}).")
     ] = 8,
     frames: Annotated[int, typer.Option(help="Frames measured per pose.")] = 3,
+    grasps: Annotated[
+        int,
+        typer.Option(
+            min=0,
+            max=len(OBLIQUE_SET),
+            help="Calibration grasps on rice balls for the oblique-view correction (0: none; "
+            "needs the scene's container layout).",
+        ),
+    ] = 0,
     out: Annotated[
         Path | None,
         typer.Option(help="Calibration file (default calibration/<camera>.yaml)."),
@@ -189,19 +286,24 @@ def calibrate(
         cfg = CalibrationConfig(camera=camera, poses=poses, frames_per_pose=frames)
         site = calibration_site(spec, camera)
         model = by_name(spec.robot.model)
+        layout = container_layout(spec) if grasps else None
     except (CalibrationError, ValueError) as exc:
         err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
         raise typer.Exit(2) from None
     run_dir = Path("runs") / f"calibrate-{camera}-{datetime.now():%Y%m%d-%H%M%S}"
     scene_file = run_dir / "scene.yaml"
     scene_file.parent.mkdir(parents=True, exist_ok=True)
-    scene_file.write_text(scene_with_target(scene, site), encoding="utf-8")
+    text = scene_with_target(scene, site)
+    if layout is not None:  # the calibration set in the container instead of its stock
+        data = with_oblique_set(yaml.safe_load(text), layout, site.container.name)
+        text = yaml.safe_dump(data, sort_keys=False)
+    scene_file.write_text(text, encoding="utf-8")
     with config_errors():
         load_scene(str(scene_file))
     say = (lambda m: None) if as_json else (lambda m: console.print(f"[dim]{m}[/]"))
     try:
         with Stack(
-            ("arm",),
+            ("arm", "perception") if grasps else ("arm",),
             scene=str(scene_file),
             seed=seed,
             realtime_factor=realtime_factor,
@@ -210,12 +312,35 @@ def calibrate(
             say(f"starting the sim and the arm service (logs: {run_dir / 'logs'})")
             wait_ready(stack.session, camera)
             result = run_calibration(stack.session, model, site, cfg, say)
+            oblique = None
+            if layout is not None:
+                robot = BusRobot(stack.session, model)
+                try:
+                    run = run_oblique(
+                        stack.session,
+                        robot,
+                        site,
+                        layout,
+                        result.camera_to_world,
+                        grasps=grasps,
+                        say=say,
+                    )
+                finally:
+                    robot.close()
+                oblique = (run, fit_run(run))
     except (CalibrationError, MoveFailed) as exc:
         err_console.print(f"[bold red]calibration failed:[/] {exc}", highlight=False)
         raise typer.Exit(1) from None
     path = out or calibration_path(camera)
-    save_calibration(to_file(result, camera, spec.name, model), path)
+    fitted = None if oblique is None else (oblique[1], len(oblique[0].grasps))
+    save_calibration(to_file(result, camera, spec.name, model, fitted), path)
     if as_json:
-        typer.echo(json.dumps(summary(result, path), indent=2))
+        got = summary(result, path)
+        if oblique is not None:
+            got["oblique"] = oblique_json(*oblique)
+        typer.echo(json.dumps(got, indent=2))
     else:
-        print_result(result, path)
+        print_result(result, None)
+        if oblique is not None:
+            print_oblique(*oblique)
+        console.print(f"wrote {path}", soft_wrap=True, highlight=False)

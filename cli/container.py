@@ -5,6 +5,7 @@ store_stock layouts emptied as in a run, scored against the simulator's truth
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Annotated
 
 import numpy as np
@@ -20,6 +21,8 @@ from bench.container import (
     measure_container,
 )
 from cli.bench.progress import progress_bar
+from cli.errors import config_errors
+from services.calibration.file import load_calibration
 
 console = Console()
 progress_console = Console(stderr=True)  # the bar never mixes into --json
@@ -82,6 +85,24 @@ def summary(f: ContainerFigures) -> dict:
             for r in f.frames
             if r.score.problems
         ],
+        "calibration": f.calibration,
+        "centroid_xy_mm_corrected": [
+            e.xy_mm for r in f.frames if r.corrected is not None for e in r.corrected.items
+        ],
+        "off_axis_corrected": [
+            {
+                "from_m": lo,
+                "to_m": hi,
+                "xy_mm": [
+                    e.xy_mm
+                    for r in f.frames
+                    if r.corrected is not None
+                    for e in r.corrected.items
+                    if lo <= e.off_axis_m < hi
+                ],
+            }
+            for lo, hi in OFF_AXIS_BANDS_M
+        ],
         "targets": {
             "frames_ok_fraction": TARGET_FRAMES_OK,
             "iou": TARGET_IOU,
@@ -123,22 +144,28 @@ def table(s: dict) -> Table:
         + (f", {s['upright_left_out']} upright" if s["upright_left_out"] else ""),
         "",
     )
+    corrected = s["centroid_xy_mm_corrected"]
+    how = "calibrated pose" if s["calibration"] else "raw"
     t.add_row(
-        "centroid error xy (mm, raw)",
+        f"centroid error xy (mm, {how})",
         _stats(s["centroid_xy_mm"]),
-        f"<= {TARGET_CENTROID_MM:g} corrected",
+        "" if corrected else f"<= {TARGET_CENTROID_MM:g} corrected",
     )
+    if corrected:
+        t.add_row("  after the oblique correction", _stats(corrected), f"<= {TARGET_CENTROID_MM:g}")
     t.add_row("centroid z (mm)", _stats(s["centroid_z_mm"], signed=True), "")
     t.add_row("grasp width n = 1 (mm)", _stats(s["width_mm"], signed=True), "")
     for n in (2, 3):
         g = s["groups"][n]
         t.add_row(f"n = {n}: centroid (mm)", _stats(g["xy_mm"]), "")
         t.add_row(f"n = {n}: grasp width (mm)", _stats(g["width_mm"], signed=True), "")
-    for band in s["off_axis"]:
+    bands = s["off_axis"]
+    after = s["off_axis_corrected"] if corrected else [None] * len(bands)
+    for band, fixed in zip(bands, after, strict=True):
         hi = f"{band['to_m'] * 100:.0f}" if band["to_m"] < 1 else ""
         t.add_row(
             f"  xy at {band['from_m'] * 100:.0f}-{hi} cm off axis",
-            _stats(band["xy_mm"]),
+            _stats(band["xy_mm"]) + ("" if fixed is None else f" -> {_stats(fixed['xy_mm'])}"),
             "",
         )
     return t
@@ -152,17 +179,34 @@ def container(
     knock_over: Annotated[
         bool, typer.Option(help="Knock one ball over per layout (it must be left out).")
     ] = True,
+    calibration: Annotated[
+        Path | None,
+        typer.Option(
+            help="A calibration file (stowbot calibrate): measure through its camera pose, "
+            "then score again after its oblique correction."
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="The figures as JSON.")] = False,
 ) -> None:
     """Container detection (store paper II.B.2): the container camera's frames of seeded
     store_stock layouts, balls taken out a few at a time between frames; items found, mask
     IoU, column and type, centroid and grasp width error against the simulator's truth."""
     seed_list = list(range(seeds))
+    cal = None
+    if calibration is not None:
+        with config_errors():
+            cal = load_calibration(calibration)
     with progress_bar(progress_console, transient=True) as bar:
         task = bar.add_task("rendering and locating", total=seeds * frames)
         figures, _ = measure_container(
-            seed_list, frames, knock_over=knock_over, done=lambda: bar.advance(task)
+            seed_list,
+            frames,
+            knock_over=knock_over,
+            done=lambda: bar.advance(task),
+            calibration=cal,
         )
+    if calibration is not None:
+        figures.calibration = str(calibration)
     s = summary(figures)
     if as_json:
         typer.echo(json.dumps(s, indent=2))

@@ -13,4 +13,6 @@ containers:
     # An upright rice ball spans 36 mm along its column (its thickness) and ~0.004 m^2 from
     # above (36 x 110 mm); lying on a face it spans 85-113 mm and ~0.008 m^2.
     max_width_m: 0.055
+    # A rim or wall seen a few mm inside through a calibrated camera pose: ~10 mm wide.
+    min_width_m: 0.02
     max_area_m2: 0.0055

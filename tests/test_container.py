@@ -149,6 +149,21 @@ def test_an_item_too_large_from_above_is_left_out() -> None:
     assert "cm^2" in result.left_out[0].reason
 
 
+def test_a_rim_seen_inside_is_left_out_as_no_product() -> None:
+    """Through a calibrated pose a few tenths of a degree off, the container's 10 mm rim
+    lands a few mm inside its walls: a strip as high as the walls, 10 mm wide along the
+    columns. Narrower than any product, it is left out, and the items are counted right."""
+    rim = _box(-0.222, 0.0, along=0.010, across=0.30, height=0.10)
+    layout = msgspec.structs.replace(LAYOUT, min_width_m=0.02)
+    frame, _ = _render([*_three_columns(), rim])
+    result = locate_items(frame, layout)
+    assert [len(c.items) for c in result.columns] == [3, 3, 3]
+    (out,) = result.left_out
+    assert "no product" in out.reason and out.item.width_m < 0.02
+    # Without the minimum it is counted as an item of the middle column.
+    assert [len(c.items) for c in locate_items(frame, LAYOUT).columns] == [3, 4, 3]
+
+
 def test_an_empty_container_has_no_items_and_one_out_of_view_is_an_error() -> None:
     frame, _ = _render([])
     result = locate_items(frame, LAYOUT)
@@ -214,6 +229,14 @@ def test_a_layout_is_checked() -> None:
         )
     with pytest.raises(ValueError, match="max_width_m"):
         ContainerLayout(container=GEOMETRY, columns=COLUMNS, max_width_m=0, max_area_m2=0.005)
+    with pytest.raises(ValueError, match="min_width_m"):
+        ContainerLayout(
+            container=GEOMETRY,
+            columns=COLUMNS,
+            max_width_m=0.05,
+            max_area_m2=0.005,
+            min_width_m=0.06,
+        )
     with pytest.raises(ValueError, match="inner_size_m"):
         ContainerGeometry(centre_xy_m=(0, 0), inner_size_m=(0.0, 0.3))
     with pytest.raises(ValueError, match="seed_above_m"):

@@ -170,3 +170,18 @@ def correct_target(
         return pts, False
     out, moved = area.clamp(pts)
     return out, bool(np.any(moved))
+
+
+def correct_world_points(
+    points_world_m: np.ndarray, world_to_robot: np.ndarray, oblique: ObliqueCorrection | None
+) -> np.ndarray:
+    """Points [N, 3] measured in the world (odometry) frame with a calibrated camera, moved
+    by the oblique correction (fitted in the robot frame ``world_to_robot`` maps into) and
+    returned in the world frame."""
+    pts = np.asarray(points_world_m, float).reshape(-1, 3)
+    if oblique is None:
+        return pts.copy()
+    robot = pts @ world_to_robot[:3, :3].T + world_to_robot[:3, 3]
+    robot = oblique.apply(robot)
+    back = np.linalg.inv(world_to_robot)
+    return robot @ back[:3, :3].T + back[:3, 3]

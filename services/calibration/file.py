@@ -203,6 +203,14 @@ class CalibrationFile(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
         if not self.areas:
             raise FieldProblem(("areas",), "areas: at least one area")
 
+    def world_to_robot(self, area: str) -> np.ndarray:
+        """The odometry frame -> the area's robot frame, as the calibration has them (for
+        the robot standing where it stood then: :attr:`base_pose`)."""
+        if area not in self.areas:
+            raise KeyError(f"no area {area!r} in the calibration (has {', '.join(self.areas)})")
+        to_robot = self.areas[area].camera_to_robot.matrix
+        return to_robot @ np.linalg.inv(self.camera_to_world.matrix)
+
 
 def load_calibration(path: Path | str) -> CalibrationFile:
     return load_typed(path, CalibrationFile)

@@ -11,7 +11,7 @@ import numpy as np
 import zenoh
 
 from services.arm.kinematics import Chain
-from services.arm.messages import ArmReply, EffectorAction, EffectorCommand, PoseGoal
+from services.arm.messages import ArmReply, EffectorAction, EffectorCommand, PathGoal, PoseGoal
 from services.bus import keys
 from services.bus.codec import NDArray, encode
 from services.bus.latest import Latest
@@ -89,6 +89,19 @@ class BusRobot:
             tcp_to_world=NDArray.of(np.asarray(tcp_to_world, float)), duration_s=duration_s
         )
         reply = call(self.session, keys.arm_skill("move_pose"), goal, ArmReply, timeout_s=240.0)
+        if not reply.ok:
+            raise MoveFailed(f"arm: {reply.reason}")
+        return reply
+
+    def move_line(self, start: np.ndarray, goal: np.ndarray, duration_s: float = 2.0) -> ArmReply:
+        """The TCP along the straight line between two poses of the same rotation (the arm
+        service's ``move_path`` through points 2 cm apart)."""
+        steps = max(2, int(np.ceil(np.linalg.norm(goal[:3, 3] - start[:3, 3]) / 0.02)) + 1)
+        poses = np.repeat(np.asarray(goal, float)[None], steps - 1, axis=0)
+        for k, a in enumerate(np.linspace(0.0, 1.0, steps)[1:]):
+            poses[k, :3, 3] = (1 - a) * start[:3, 3] + a * goal[:3, 3]
+        path = PathGoal(tcp_to_world=NDArray.of(poses), duration_s=duration_s)
+        reply = call(self.session, keys.arm_skill("move_path"), path, ArmReply, timeout_s=240.0)
         if not reply.ok:
             raise MoveFailed(f"arm: {reply.reason}")
         return reply

@@ -118,7 +118,9 @@ def score_frame(result, truth: list[TrueItem], layout, camera_xy: np.ndarray) ->
                 match[found[r].index] = truth[c]
                 ious[c] = float(iou[r, c])
     problems = []
-    unmatched = len(found) - len(match)
+    # Slivers left out as a rim or wall (narrower than any product) are not counted.
+    slivers = {o.item.index for o in result.left_out if o.item.width_m < layout.min_width_m}
+    unmatched = len([f for f in found if f.index not in match and f.index not in slivers])
     if unmatched:
         problems.append(f"{unmatched} region(s) match no item")
     missed = sum(v == 0.0 for v in ious)

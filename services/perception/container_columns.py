@@ -156,11 +156,20 @@ def _floor_z(view: ContainerView, xy: np.ndarray) -> float:
 
 def columns(items: list[Item], layout: ContainerLayout) -> tuple[list[Column], list[LeftOut]]:
     """Items clustered to the nearest baseline, ordered along their column, grouped; the
-    overturned (past a threshold) left out."""
+    overturned (past a threshold) and slivers narrower than any product left out."""
     out = [Column(type=c.type, baseline_m=c.baseline_m) for c in layout.columns]
     baselines = np.array([c.baseline_m for c in layout.columns])
     left_out = []
     for item in items:
+        if item.width_m < layout.min_width_m:
+            left_out.append(
+                LeftOut(
+                    item=item,
+                    reason=f"{item.width_m * 1e3:.0f} mm along the columns "
+                    f"(under {layout.min_width_m * 1e3:.0f} mm): a rim or wall, no product",
+                )
+            )
+            continue
         if item.width_m > layout.max_width_m:
             left_out.append(
                 LeftOut(

@@ -69,6 +69,10 @@ class ColumnsEntry(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fie
     # these is overturned or lying, and left out (the paper's area and width thresholds).
     max_width_m: float
     max_area_m2: float
+    # Narrower than this along the columns, a region is no product: the container's rim or a
+    # wall's face where the camera's pose puts them a few mm inside (a calibrated pose is
+    # off by a few tenths of a degree: 2-8 mm at the rim, 1 m away).
+    min_width_m: float = 0.0
 
     def __post_init__(self) -> None:
         if not (1 <= len(self.columns) <= MAX_COLUMNS):
@@ -83,6 +87,9 @@ class ColumnsEntry(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fie
         _finite("max_area_m2", self.max_area_m2)
         if not (0.005 <= self.max_width_m <= 1.0):
             raise ValueError(f"max_width_m must be within [0.005, 1] m, got {self.max_width_m}")
+        _finite("min_width_m", self.min_width_m)
+        if not (0.0 <= self.min_width_m < self.max_width_m):
+            raise ValueError(f"min_width_m must be within [0, max_width_m), got {self.min_width_m}")
         if not (1e-5 <= self.max_area_m2 <= 1.0):
             raise ValueError(f"max_area_m2 must be within [1e-5, 1] m^2, got {self.max_area_m2}")
 
@@ -153,4 +160,5 @@ def container_layout(spec: Scene, path: Path | None = None) -> ContainerLayout:
         columns=list(entry.columns),
         max_width_m=entry.max_width_m,
         max_area_m2=entry.max_area_m2,
+        min_width_m=entry.min_width_m,
     )

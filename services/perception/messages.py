@@ -170,10 +170,19 @@ class ContainerRequest(Message):
 
     layout: ContainerLayout
     camera: str = "container_top"
+    # The camera's pose from its calibration (stowbot calibrate: camera -> UR base, composed
+    # with where the robot's base stands); without it, the pose the camera's frames carry
+    # (the installed pose, from the scene file).
+    camera_to_world: NDArray | None = None
 
     def __post_init__(self) -> None:
         if not self.camera:
             raise ValueError("camera: name the container's camera")
+        if self.camera_to_world is not None:
+            t = self.camera_to_world.numpy()
+            if t.shape != (4, 4):
+                raise ValueError(f"camera_to_world must be 4 x 4, got {list(t.shape)}")
+            check_transforms("camera_to_world", t[None], tol=1e-5)
 
 
 class ContainerItem(msgspec.Struct, kw_only=True):

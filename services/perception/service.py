@@ -199,6 +199,8 @@ class PerceptionService(Service):
 
     def container(self, req: ContainerRequest) -> ContainerReply:
         frame = self._frame(req.camera)
+        if req.camera_to_world is not None:
+            frame.camera_to_world = req.camera_to_world.numpy().astype(float)
         t0 = time.perf_counter()
         try:
             result = locate_items(frame, req.layout)

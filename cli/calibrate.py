@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 from typing import Annotated
@@ -41,9 +43,10 @@ from services.calibration.procedure import (
 )
 from services.calibration.rigid import MIN_PAIRS, CalibrationError
 from services.calibration.robot import MoveFailed
-from services.calibration.target import calibration_site, scene_with_target
+from services.calibration.target import Site, calibration_site, scene_with_target
 from services.robots import by_name
-from services.world.spec import load_scene
+from services.robots.description import RobotDescription
+from services.world.spec import Scene, load_scene
 
 console = Console()
 
@@ -164,6 +167,58 @@ def print_result(result: CalibrationResult, path: Path | None) -> None:
         console.print(f"wrote {path}", soft_wrap=True, highlight=False)
 
 
+@dataclass(frozen=True, kw_only=True)
+class Setup:
+    """What a calibration needs before anything starts: checked from the scene file."""
+
+    scene: str  # the scene's name or YAML path, as given
+    spec: Scene
+    cfg: CalibrationConfig
+    site: Site
+    model: RobotDescription
+
+
+def prepare(scene: str, camera: str, poses: int, frames: int) -> Setup:
+    """The calibration's configuration, site and robot. Raises ConfigError (the scene),
+    CalibrationError or ValueError (bad input)."""
+    spec = load_scene(scene)
+    cfg = CalibrationConfig(camera=camera, poses=poses, frames_per_pose=frames)
+    return Setup(
+        scene=scene,
+        spec=spec,
+        cfg=cfg,
+        site=calibration_site(spec, camera),
+        model=by_name(spec.robot.model),
+    )
+
+
+def run_on_stack(
+    setup: Setup,
+    run_dir: Path,
+    *,
+    seed: int | None = None,
+    realtime_factor: float = 0.0,
+    say: Callable[[str], None] = lambda message: None,
+) -> CalibrationResult:
+    """The scene with the bar (``run_dir/scene.yaml``), a stack on it (logs in
+    ``run_dir/logs``) and :func:`run_calibration` over its bus. Writes no calibration file.
+    Raises ConfigError (the scene with the bar), CalibrationError or MoveFailed."""
+    scene_file = run_dir / "scene.yaml"
+    scene_file.parent.mkdir(parents=True, exist_ok=True)
+    scene_file.write_text(scene_with_target(setup.scene, setup.site), encoding="utf-8")
+    load_scene(str(scene_file))
+    with Stack(
+        ("arm",),
+        scene=str(scene_file),
+        seed=seed,
+        realtime_factor=realtime_factor,
+        log_dir=run_dir / "logs",
+    ) as stack:
+        say(f"starting the sim and the arm service (logs: {run_dir / 'logs'})")
+        wait_ready(stack.session, setup.cfg.camera)
+        return run_calibration(stack.session, setup.model, setup.site, setup.cfg, say)
+
+
 def calibrate(
     camera: Annotated[str, typer.Argument(help="A fixed camera of the scene (container_top).")],
     scene: Annotated[str, typer.Option(help="Scene name or YAML path.")] = "store",
@@ -183,38 +238,24 @@ def calibrate(
 ) -> None:
     """Move a marker the robot holds through poses the camera sees, fit the camera -> robot
     transform by SVD, print the residuals and write the calibration file."""
-    with config_errors():
-        spec = load_scene(scene)
     try:
-        cfg = CalibrationConfig(camera=camera, poses=poses, frames_per_pose=frames)
-        site = calibration_site(spec, camera)
-        model = by_name(spec.robot.model)
+        with config_errors():
+            setup = prepare(scene, camera, poses, frames)
     except (CalibrationError, ValueError) as exc:
         err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
         raise typer.Exit(2) from None
     run_dir = Path("runs") / f"calibrate-{camera}-{datetime.now():%Y%m%d-%H%M%S}"
-    scene_file = run_dir / "scene.yaml"
-    scene_file.parent.mkdir(parents=True, exist_ok=True)
-    scene_file.write_text(scene_with_target(scene, site), encoding="utf-8")
-    with config_errors():
-        load_scene(str(scene_file))
     say = (lambda m: None) if as_json else (lambda m: console.print(f"[dim]{m}[/]"))
     try:
-        with Stack(
-            ("arm",),
-            scene=str(scene_file),
-            seed=seed,
-            realtime_factor=realtime_factor,
-            log_dir=run_dir / "logs",
-        ) as stack:
-            say(f"starting the sim and the arm service (logs: {run_dir / 'logs'})")
-            wait_ready(stack.session, camera)
-            result = run_calibration(stack.session, model, site, cfg, say)
+        with config_errors():
+            result = run_on_stack(
+                setup, run_dir, seed=seed, realtime_factor=realtime_factor, say=say
+            )
     except (CalibrationError, MoveFailed) as exc:
         err_console.print(f"[bold red]calibration failed:[/] {exc}", highlight=False)
         raise typer.Exit(1) from None
     path = out or calibration_path(camera)
-    save_calibration(to_file(result, camera, spec.name, model), path)
+    save_calibration(to_file(result, camera, setup.spec.name, setup.model), path)
     if as_json:
         typer.echo(json.dumps(summary(result, path), indent=2))
     else:

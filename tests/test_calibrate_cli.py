@@ -33,8 +33,8 @@ from services.calibration.target import (
     scene_with_target,
     show_poses,
 )
-from services.common.geometry import look_at
 from services.common.yamlio import ConfigError
+from services.evaluator.calibration import true_camera_to_world
 from services.world.spec import load_scene
 
 runner = CliRunner()
@@ -197,18 +197,6 @@ def test_bad_input_is_refused_before_anything_starts(tmp_path, monkeypatch, args
 
 
 # --- end to end on the sim -----------------------------------------------------------------
-def _true_camera_to_world(scene, name: str) -> np.ndarray:
-    """The camera's pose as the scene file sets it (SAPIEN's look-at frame, x forward, y
-    left, z up) in the OpenCV convention the frames use (x right, y down, z forward)."""
-    cam = next(c for c in scene.cameras if c.name == name)
-    eye = np.asarray(cam.pose.xyz_m, float)
-    r = look_at(eye, np.asarray(cam.look_at_m, float))
-    t = np.eye(4)
-    t[:3, :3] = np.stack([-r[:, 1], -r[:, 2], r[:, 0]], axis=1)
-    t[:3, 3] = eye
-    return t
-
-
 @pytest.mark.slow
 @pytest.mark.render
 def test_calibrate_the_container_camera_on_the_sim(tmp_path, monkeypatch) -> None:
@@ -229,7 +217,7 @@ def test_calibrate_the_container_camera_on_the_sim(tmp_path, monkeypatch) -> Non
     cal = load_calibration(out)
     area = cal.areas["container"]
     assert area.residual_rms_mm == pytest.approx(got["residual_rms_mm"], abs=0.01)
-    truth = _true_camera_to_world(load_scene("store"), "container_top")
+    truth = true_camera_to_world(load_scene("store"), "container_top")
     fitted = cal.camera_to_world.matrix
     s_m = got["residual_rms_mm"] / 1000
     rot_tol_rad = 3 * s_m / 0.1 / math.sqrt(n) + math.radians(0.05)

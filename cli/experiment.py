@@ -18,7 +18,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from cli import container, faults, markers, soak
+from cli import calibration_experiment, container, faults, markers, soak
 from cli.errors import config_errors
 from cli.prompts import (
     CAPTURE_STANDOFF_M,
@@ -205,6 +205,7 @@ app.command("faults")(faults.faults)
 app.command("soak")(soak.soak)
 app.command("markers")(markers.markers)
 app.command("container")(container.container)
+app.command("calibration")(calibration_experiment.calibration)
 
 for _spec in tasks().values():
     _module = _spec.cli_module()

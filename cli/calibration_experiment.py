@@ -21,7 +21,6 @@ from bench.calibration import (
     TARGET_RMS_MM,
     CalibrationFigures,
     CalibrationRun,
-    Summary,
     measure_calibration,
     summarise,
 )
@@ -42,9 +41,10 @@ def runs_table(figures: CalibrationFigures) -> Table:
     table = Table(
         title=f"Camera calibration ({figures.camera}, {figures.frames} frames a pose)",
         title_justify="left",
-        caption="RMS, max: the pairs' residuals. camera: the fitted pose off the true one. "
-        "floor: a container floor point through the fitted camera, worst of centre and two "
-        "corners. SE: jackknife standard errors (none at 5 pairs).",
+        caption="RMS, max: the pairs' residuals. cam: the fitted camera's position and "
+        "rotation off its true pose. floor: a point on the container's floor through the "
+        "fitted camera, worst of its centre and two corners. SE: jackknife standard errors "
+        "of the camera and that point (none at 5 pairs). wall: the run, stack included.",
         caption_justify="left",
     )
     for header in ("poses", "seed", "pairs"):
@@ -52,8 +52,8 @@ def runs_table(figures: CalibrationFigures) -> Table:
     for header in (
         "RMS\nmm",
         "max\nmm",
-        "camera\nmm",
-        "camera\ndeg",
+        "cam\nmm",
+        "cam\ndeg",
         "floor\nmm",
         "SE mm\ncam/floor",
         "wall\ns",
@@ -61,7 +61,7 @@ def runs_table(figures: CalibrationFigures) -> Table:
         table.add_column(header, justify="right")
     for r in figures.runs:
         if r.residual_rms_mm is None:
-            table.add_row(str(r.poses), str(r.seed), "failed", *["-"] * 6, f"{r.wall_s:.0f}")
+            table.add_row(str(r.poses), str(r.seed), "-", *["-"] * 6, f"{r.wall_s:.0f}")
             continue
         se = (
             "-"
@@ -83,27 +83,44 @@ def runs_table(figures: CalibrationFigures) -> Table:
     return table
 
 
-def summary_line(s: Summary) -> str:
-    runs = f"{s.runs} run{'s' if s.runs != 1 else ''}"
-    if s.failed:
-        runs += f", {s.failed} failed"
-    if s.residual_rms_mm is None:
-        return f"{s.poses} poses ({runs}): no fit"
-    verdict = "met" if s.meets_target else "[red]not met[/]"
-    return (
-        f"{s.poses} poses ({runs}), medians: RMS {s.residual_rms_mm:.2f} mm (target <= "
-        f"{TARGET_RMS_MM:g} mm: {verdict}), camera {s.camera_mm:.1f} mm "
-        f"{s.camera_deg:.2f} deg, floor {s.floor_worst_mm:.1f} mm"
-    )
+def summary_table(figures: CalibrationFigures) -> Table:
+    table = Table(title="Medians per pose count, beside the issue's target", title_justify="left")
+    table.add_column("poses", justify="right")
+    table.add_column("runs", justify="right")
+    for header in ("RMS\nmm", "target\nRMS mm", "cam\nmm", "cam\ndeg", "floor\nmm"):
+        table.add_column(header, justify="right")
+    for s in summarise(figures):
+        runs = str(s.runs) + (f" ({s.failed} failed)" if s.failed else "")
+        verdict = {None: "-", True: "met", False: "[red]not met[/]"}[s.meets_target]
+        table.add_row(
+            str(s.poses),
+            runs,
+            _f(s.residual_rms_mm, 2),
+            f"<= {TARGET_RMS_MM:g}: {verdict}",
+            _f(s.camera_mm),
+            _f(s.camera_deg, 2),
+            _f(s.floor_worst_mm),
+        )
+    return table
 
 
-def _status(r: CalibrationRun) -> str:
+def failures(figures: CalibrationFigures) -> list[str]:
+    return [
+        f"{r.poses} poses, seed {r.seed} failed: {r.error}"
+        for r in figures.runs
+        if r.residual_rms_mm is None
+    ]
+
+
+def status_line(r: CalibrationRun) -> str:
+    """A run's line as it ends (its pairs when the camera missed the marker in a pose)."""
+    head = f"{r.poses} poses, seed {r.seed}:"
     if r.residual_rms_mm is None:
-        return f"{r.poses} poses, seed {r.seed}: [red]failed[/] ({r.error}) after {r.wall_s:.0f} s"
+        return f"{head} [red]failed[/] after {r.wall_s:.0f} s: {r.error}"
+    pairs = f" ({r.pairs} pairs)" if r.pairs != r.poses else ""
     return (
-        f"{r.poses} poses, seed {r.seed}: {r.pairs} pairs, RMS {r.residual_rms_mm:.2f} mm, "
-        f"camera {r.camera_mm:.1f} mm {r.camera_deg:.2f} deg, floor {r.floor_worst_mm:.1f} mm "
-        f"({r.wall_s:.0f} s)"
+        f"{head} RMS {r.residual_rms_mm:.2f} mm, cam {r.camera_mm:.1f} mm "
+        f"{r.camera_deg:.2f} deg, floor {r.floor_worst_mm:.1f} mm, {r.wall_s:.0f} s{pairs}"
     )
 
 
@@ -161,7 +178,7 @@ def calibration(
 
         def done(run: CalibrationRun) -> None:
             bar.advance(task)
-            bar.console.print(_status(run), highlight=False)
+            bar.console.print(status_line(run), highlight=False)
 
         with config_errors():
             figures = measure_calibration(
@@ -171,8 +188,9 @@ def calibration(
         typer.echo(json.dumps(to_json(figures), indent=2))
     else:
         console.print(runs_table(figures))
-        for s in summarise(figures):
-            console.print(summary_line(s), highlight=False)
+        console.print(summary_table(figures))
+        for line in failures(figures):
+            console.print(f"[yellow]{line}[/]", highlight=False, soft_wrap=True)
         console.print(f"[dim]runs' scenes and logs: {root}[/]", highlight=False)
     if all(r.residual_rms_mm is None for r in figures.runs):
         raise typer.Exit(1)

@@ -259,7 +259,7 @@ def test_one_real_calibration_is_scored_and_writes_no_calibration_file(
     assert run["error"] == "" and run["pairs"] == 5 and run["poses"] == 5
     assert 0 < run["residual_rms_mm"] <= TARGET_RMS_MM <= got["target_residual_rms_mm"]
     assert run["residual_max_mm"] >= run["residual_rms_mm"]
-    assert run["camera_mm"] < 15.0 and run["camera_deg"] < 1.0
+    assert run["camera_mm"] < 20.0 and run["camera_deg"] < 1.0  # (1 deg: 18 mm at 1 m)
     assert len(run["floor_mm"]) == 3 and run["floor_worst_mm"] < 8.0
     assert run["jackknife_camera_mm"] is None  # none at 5 pairs
     assert got["summary"][0]["meets_target"] is True

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 from typing import Annotated
@@ -51,10 +53,11 @@ from services.calibration.procedure import (
 )
 from services.calibration.rigid import MIN_PAIRS, CalibrationError
 from services.calibration.robot import BusRobot, MoveFailed
-from services.calibration.target import calibration_site, scene_with_target
-from services.perception.container_layout import container_layout
+from services.calibration.target import Site, calibration_site, scene_with_target
+from services.perception.container_layout import ContainerLayout, container_layout
 from services.robots import by_name
-from services.world.spec import load_scene
+from services.robots.description import RobotDescription
+from services.world.spec import Scene, load_scene
 
 console = Console()
 
@@ -252,6 +255,90 @@ def print_oblique(run: ObliqueRun, corr: ObliqueCorrection) -> None:
     )
 
 
+@dataclass(frozen=True, kw_only=True)
+class Setup:
+    """What a calibration needs before anything starts: checked from the scene file."""
+
+    scene: str  # the scene's name or YAML path, as given
+    spec: Scene
+    cfg: CalibrationConfig
+    site: Site
+    model: RobotDescription
+    grasps: int = 0  # calibration grasps for the oblique-view correction
+    layout: ContainerLayout | None = None  # the container's columns (with grasps)
+
+
+def prepare(scene: str, camera: str, poses: int, frames: int, grasps: int = 0) -> Setup:
+    """The calibration's configuration, site and robot. Raises ConfigError (the scene),
+    CalibrationError or ValueError (bad input: a scene without a container layout for
+    calibration grasps)."""
+    spec = load_scene(scene)
+    cfg = CalibrationConfig(camera=camera, poses=poses, frames_per_pose=frames)
+    return Setup(
+        scene=scene,
+        spec=spec,
+        cfg=cfg,
+        site=calibration_site(spec, camera),
+        model=by_name(spec.robot.model),
+        grasps=grasps,
+        layout=container_layout(spec) if grasps else None,
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class Outcome:
+    result: CalibrationResult
+    oblique: tuple[ObliqueRun, ObliqueCorrection] | None = None  # with calibration grasps
+
+
+def run_on_stack(
+    setup: Setup,
+    run_dir: Path,
+    *,
+    seed: int | None = None,
+    realtime_factor: float = 0.0,
+    say: Callable[[str], None] = lambda message: None,
+) -> Outcome:
+    """The scene with the bar (and, with grasps, the calibration set in the container:
+    ``run_dir/scene.yaml``), a stack on it (logs in ``run_dir/logs``), :func:`run_calibration`
+    over its bus, then the calibration grasps. Writes no calibration file. Raises
+    ConfigError (the scene with the bar), CalibrationError or MoveFailed."""
+    scene_file = run_dir / "scene.yaml"
+    scene_file.parent.mkdir(parents=True, exist_ok=True)
+    text = scene_with_target(setup.scene, setup.site)
+    if setup.layout is not None:  # the calibration set in the container instead of its stock
+        data = with_oblique_set(yaml.safe_load(text), setup.layout, setup.site.container.name)
+        text = yaml.safe_dump(data, sort_keys=False)
+    scene_file.write_text(text, encoding="utf-8")
+    load_scene(str(scene_file))
+    with Stack(
+        ("arm", "perception") if setup.layout is not None else ("arm",),
+        scene=str(scene_file),
+        seed=seed,
+        realtime_factor=realtime_factor,
+        log_dir=run_dir / "logs",
+    ) as stack:
+        say(f"starting the sim and the arm service (logs: {run_dir / 'logs'})")
+        wait_ready(stack.session, setup.cfg.camera)
+        result = run_calibration(stack.session, setup.model, setup.site, setup.cfg, say)
+        if setup.layout is None:
+            return Outcome(result=result)
+        robot = BusRobot(stack.session, setup.model)
+        try:
+            run = run_oblique(
+                stack.session,
+                robot,
+                setup.site,
+                setup.layout,
+                result.camera_to_world,
+                grasps=setup.grasps,
+                say=say,
+            )
+        finally:
+            robot.close()
+        return Outcome(result=result, oblique=(run, fit_run(run)))
+
+
 def calibrate(
     camera: Annotated[str, typer.Argument(help="A fixed camera of the scene (container_top).")],
     scene: Annotated[str, typer.Option(help="Scene name or YAML path.")] = "store",
@@ -279,61 +366,28 @@ def calibrate(
     as_json: Annotated[bool, typer.Option("--json", help="The result as JSON.")] = False,
 ) -> None:
     """Move a marker the robot holds through poses the camera sees, fit the camera -> robot
-    transform by SVD, print the residuals and write the calibration file."""
-    with config_errors():
-        spec = load_scene(scene)
+    transform by SVD, print the residuals and write the calibration file; with --grasps,
+    also fit the oblique-view correction from calibration grasps on rice balls."""
     try:
-        cfg = CalibrationConfig(camera=camera, poses=poses, frames_per_pose=frames)
-        site = calibration_site(spec, camera)
-        model = by_name(spec.robot.model)
-        layout = container_layout(spec) if grasps else None
+        with config_errors():
+            setup = prepare(scene, camera, poses, frames, grasps)
     except (CalibrationError, ValueError) as exc:
         err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
         raise typer.Exit(2) from None
     run_dir = Path("runs") / f"calibrate-{camera}-{datetime.now():%Y%m%d-%H%M%S}"
-    scene_file = run_dir / "scene.yaml"
-    scene_file.parent.mkdir(parents=True, exist_ok=True)
-    text = scene_with_target(scene, site)
-    if layout is not None:  # the calibration set in the container instead of its stock
-        data = with_oblique_set(yaml.safe_load(text), layout, site.container.name)
-        text = yaml.safe_dump(data, sort_keys=False)
-    scene_file.write_text(text, encoding="utf-8")
-    with config_errors():
-        load_scene(str(scene_file))
     say = (lambda m: None) if as_json else (lambda m: console.print(f"[dim]{m}[/]"))
     try:
-        with Stack(
-            ("arm", "perception") if grasps else ("arm",),
-            scene=str(scene_file),
-            seed=seed,
-            realtime_factor=realtime_factor,
-            log_dir=run_dir / "logs",
-        ) as stack:
-            say(f"starting the sim and the arm service (logs: {run_dir / 'logs'})")
-            wait_ready(stack.session, camera)
-            result = run_calibration(stack.session, model, site, cfg, say)
-            oblique = None
-            if layout is not None:
-                robot = BusRobot(stack.session, model)
-                try:
-                    run = run_oblique(
-                        stack.session,
-                        robot,
-                        site,
-                        layout,
-                        result.camera_to_world,
-                        grasps=grasps,
-                        say=say,
-                    )
-                finally:
-                    robot.close()
-                oblique = (run, fit_run(run))
+        with config_errors():
+            outcome = run_on_stack(
+                setup, run_dir, seed=seed, realtime_factor=realtime_factor, say=say
+            )
     except (CalibrationError, MoveFailed) as exc:
         err_console.print(f"[bold red]calibration failed:[/] {exc}", highlight=False)
         raise typer.Exit(1) from None
+    result, oblique = outcome.result, outcome.oblique
     path = out or calibration_path(camera)
     fitted = None if oblique is None else (oblique[1], len(oblique[0].grasps))
-    save_calibration(to_file(result, camera, spec.name, model, fitted), path)
+    save_calibration(to_file(result, camera, setup.spec.name, setup.model, fitted), path)
     if as_json:
         got = summary(result, path)
         if oblique is not None:

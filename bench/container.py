@@ -104,6 +104,10 @@ def measure_container(
     from services.sim.world import build_world, settle
     from services.world.spec import load_scene
 
+    if calibration is not None and area not in calibration.areas:
+        raise ValueError(
+            f"the calibration has no area {area!r} (has {', '.join(calibration.areas)})"
+        )
     spec = load_scene(SCENE)
     layout = container_layout(spec)
     camera = next(c for c in spec.cameras if c.name == CAMERA)
@@ -143,8 +147,8 @@ def measure_container(
             score = score_frame(result, truth, layout, camera_xy)
             corrected = None
             if calibration is not None:
-                area = calibration.areas[area]
-                oblique = None if area.oblique is None else area.oblique.correction()
+                fitted = calibration.areas[area].oblique
+                oblique = None if fitted is None else fitted.correction()
                 w2r = calibration.world_to_robot(area)
                 for item in result.items:
                     item.centre_m = correct_world_points(item.centre_m, w2r, oblique)[0]

@@ -224,15 +224,20 @@ def oblique_json(run: ObliqueRun, corr: ObliqueCorrection) -> dict:
 def print_oblique(run: ObliqueRun, corr: ObliqueCorrection) -> None:
     c = run.center_xy_m
     table = Table(
-        title="Calibration grasps: error along the closing axis (mm)", title_justify="left"
+        title="Calibration grasps: along the closing axis (mm)",
+        title_justify="left",
+        caption="from centre: the ball's distance from the camera's axis; ball moved: "
+        "measured after the grasp minus before; error: measured minus the TCP, before and "
+        "after the correction.",
+        caption_justify="left",
     )
     table.add_column("grasp", justify="right")
     table.add_column("from centre", justify="right")
-    table.add_column("moved by grasp", justify="right")
+    table.add_column("ball moved", justify="right")
     table.add_column("error", justify="right")
     table.add_column("corrected", justify="right")
     for i, g in enumerate(run.grasps):
-        moved = (g.before_m[:2] - g.tcp_m[:2]) @ g.axis * 1000
+        moved = (g.measured_m[:2] - g.before_m[:2]) @ g.axis * 1000
         fixed = (corr.apply(g.measured_m[:2]) - g.tcp_m[:2]) @ g.axis * 1000
         table.add_row(
             str(i + 1),

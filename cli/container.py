@@ -21,7 +21,7 @@ from bench.container import (
     measure_container,
 )
 from cli.bench.progress import progress_bar
-from cli.errors import config_errors
+from cli.errors import config_errors, err_console
 from services.calibration.file import load_calibration
 
 console = Console()
@@ -116,8 +116,13 @@ def table(s: dict) -> Table:
     t = Table(
         title=f"Container detection: {s['frames']} frames, seeds {s['seeds']}",
         title_justify="left",
-        caption="mm: mean / 95th percentile / worst, or mean +- sd (signed). Centroid error "
-        "raw: before the oblique-view correction and the clamp.",
+        caption="mm: mean / 95th percentile / worst, or mean +- sd (signed). Centroid "
+        + (
+            f"error through the calibration {s['calibration']} (its camera pose), then after "
+            "its oblique-view correction."
+            if s["calibration"]
+            else "error raw: the installed camera pose, before the oblique-view correction."
+        ),
         caption_justify="left",
     )
     t.add_column("measure")
@@ -145,9 +150,9 @@ def table(s: dict) -> Table:
         "",
     )
     corrected = s["centroid_xy_mm_corrected"]
-    how = "calibrated pose" if s["calibration"] else "raw"
+    how = "calibrated" if s["calibration"] else "raw"
     t.add_row(
-        f"centroid error xy (mm, {how})",
+        f"centroid xy (mm, {how})",
         _stats(s["centroid_xy_mm"]),
         "" if corrected else f"<= {TARGET_CENTROID_MM:g} corrected",
     )
@@ -163,11 +168,9 @@ def table(s: dict) -> Table:
     after = s["off_axis_corrected"] if corrected else [None] * len(bands)
     for band, fixed in zip(bands, after, strict=True):
         hi = f"{band['to_m'] * 100:.0f}" if band["to_m"] < 1 else ""
-        t.add_row(
-            f"  xy at {band['from_m'] * 100:.0f}-{hi} cm off axis",
-            _stats(band["xy_mm"]) + ("" if fixed is None else f" -> {_stats(fixed['xy_mm'])}"),
-            "",
-        )
+        t.add_row(f"  xy at {band['from_m'] * 100:.0f}-{hi} cm off axis", _stats(band["xy_mm"]), "")
+        if fixed is not None:
+            t.add_row("    corrected", _stats(fixed["xy_mm"]), "")
     return t
 
 
@@ -196,6 +199,14 @@ def container(
     if calibration is not None:
         with config_errors():
             cal = load_calibration(calibration)
+        if "container" not in cal.areas:
+            err_console.print(
+                f"[bold red]error:[/] {calibration}: no area 'container' "
+                f"(has {', '.join(cal.areas)})",
+                highlight=False,
+                soft_wrap=True,
+            )
+            raise typer.Exit(2)
     with progress_bar(progress_console, transient=True) as bar:
         task = bar.add_task("rendering and locating", total=seeds * frames)
         figures, _ = measure_container(

@@ -204,14 +204,30 @@ def test_calibrate_the_container_camera_on_the_sim(tmp_path, monkeypatch) -> Non
     fitted camera pose is compared with the scene's: the tolerance follows from the residual
     RMS s over N pairs spread ~0.1 m (rotation ~ s / 0.1 m / sqrt(N) rad, the camera 0.75 m
     away), times 3, plus 1 mm for the frames' principal point, half a pixel off OpenCV's
-    convention (measured: 0.500 px), which the fit takes up as a 0.05 deg turn."""
+    convention (measured: 0.500 px), which the fit takes up as a 0.05 deg turn. On the stock
+    scene, with three calibration grasps (the calibration set's balls 0.2 m out, where the
+    fingers centre each) fitting the oblique-view correction."""
     monkeypatch.chdir(tmp_path)
     out = tmp_path / "container_top.yaml"
     result = runner.invoke(
-        app, ["calibrate", "container_top", "--out", str(out), "--json"], terminal_width=80
+        app,
+        ["calibrate", "container_top", "--scene", "store_stock", "--grasps", "3"]
+        + ["--out", str(out), "--json"],
+        terminal_width=80,
     )
     assert result.exit_code == 0, result.output
     got = json.loads(result.stdout)
+    oblique = got["oblique"]
+    assert len(oblique["grasps"]) == 3 and not oblique["skipped"]
+    for g in oblique["grasps"]:
+        assert g["distance_from_centre_mm"] == pytest.approx(200, abs=15)
+        # The calibration's own error at the floor (a few mm) plus the view's: the fingers
+        # found each ball within the open margin and left it standing where they put it.
+        assert abs(g["error_along_axis_mm"]) < 6.0
+    assert oblique["rms_after_mm"] <= oblique["rms_before_mm"] + 1e-9
+    spec = load_calibration(out).areas["container"].oblique
+    assert spec is not None and spec.grasps == 3
+    assert abs(spec.coefficients[0]) < 0.03  # under 6 mm at 0.2 m
     n = got["poses"] - len(got["poses_missed"])
     assert n >= 7 and got["residual_rms_mm"] <= 2.0  # the issue's target
     cal = load_calibration(out)

@@ -7,6 +7,7 @@ its table at 80 columns."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import msgspec
 import numpy as np
@@ -75,3 +76,40 @@ def test_the_experiment_scores_its_frames_and_prints_its_table() -> None:
     assert as_json.exit_code == 0, as_json.output
     data = json.loads(as_json.stdout)
     assert data["frames"] == 1 and data["frames_ok"] == 1 and data["items_found"] == 27
+
+
+def test_through_a_calibration_the_frames_are_scored_before_and_after_its_correction(
+    tmp_path,
+) -> None:
+    """The shipped calibration (its camera pose a few mm and tenths of a degree off the
+    installed one) and its oblique correction: every frame scored both ways; a correction
+    that shifts points 8 % of their distance outwards (12 mm at 0.15 m) makes the far items'
+    error grow."""
+    from services.calibration.file import dump_calibration, load_calibration
+
+    cal = load_calibration(Path(__file__).parents[1] / "calibration" / "container_top.yaml")
+    figures, _ = measure_container([0], max_frames=1, calibration=cal)
+    (frame,) = figures.frames
+    assert frame.score.columns_ok and frame.corrected is not None
+    raw = np.array([e.xy_mm for e in frame.score.items])
+    fixed = np.array([e.xy_mm for e in frame.corrected.items])
+    assert len(raw) == len(fixed) == 27 and np.median(raw) < 4.0
+    area = cal.areas["container"]
+    bad = msgspec.structs.replace(
+        area, oblique=msgspec.structs.replace(area.oblique, coefficients=[0.08])
+    )
+    worse, _ = measure_container(
+        [0], max_frames=1, calibration=msgspec.structs.replace(cal, areas={"container": bad})
+    )
+    far = [i for i, e in enumerate(worse.frames[0].corrected.items) if e.off_axis_m > 0.15]
+    assert far and all(worse.frames[0].corrected.items[i].xy_mm > 5.0 for i in far)
+    path = tmp_path / "cal.yaml"
+    path.write_text(dump_calibration(cal))
+    result = CliRunner().invoke(
+        app,
+        ["experiment", "container", "--seeds", "1", "--frames", "1", "--calibration", str(path)],
+        env={"COLUMNS": "80"},
+    )
+    assert result.exit_code == 0, result.output
+    assert "after the oblique correction" in result.output and "corrected" in result.output
+    assert all(len(line) <= 80 for line in result.output.splitlines())

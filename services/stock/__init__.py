@@ -1,0 +1,1 @@
+"""The store's stock task: shelf layouts (static display planning) and, later, stocking."""

@@ -10,6 +10,7 @@ from cli import (
     bus,
     calibrate,
     experiment,
+    layout,
     pack,
     perceive,
     prompts,
@@ -55,6 +56,7 @@ app.add_typer(
     prompts.app, name="prompts", help="CLIP prompt pairs per object category (human in the loop)."
 )
 app.add_typer(tray.app, name="tray", help="Tray sizes (layouts/trays.yaml).")
+app.add_typer(layout.app, name="layout", help="Shelf layouts (layouts/shelves.yaml).")
 app.add_typer(perceive.app, name="perceive", help="Run tidy-up perception on a rendered scene.")
 app.add_typer(experiment.app, name="experiment", help="Rerun the papers' experiments.")
 app.add_typer(run.app, name="run", help="Run a task end to end in the sim (scored).")

@@ -1,4 +1,4 @@
-"""Where operator files (tray sizes, CLIP prompt pairs, later shelf layouts) are read and
+"""Where operator files (tray sizes, CLIP prompt pairs, shelf layouts) are read and
 edited: where the operator is, not inside the installed package.
 
 In use: the path the environment variable names; else the current folder's copy (its

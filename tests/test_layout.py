@@ -201,3 +201,19 @@ def test_render_writes_a_png(tmp_path: Path) -> None:
     assert head[:8] == b"\x89PNG\r\n\x1a\n"
     width, height = struct.unpack(">II", head[16:24])
     assert (width, height) == (1600, 750)
+
+
+def test_an_edit_elsewhere_goes_to_this_folder_not_the_shipped_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Without --file or $STOWBOT_LAYOUTS an edit lands in ./layouts/shelves.yaml, a copy of
+    the shipped layouts that commands run there then read."""
+    monkeypatch.delenv("STOWBOT_LAYOUTS", raising=False)
+    monkeypatch.chdir(tmp_path)
+    shipped = LAYOUTS_PATH.read_bytes()
+    result = runner.invoke(app, ["layout", "add", "low", "--scene", "store_stock", "--row", ROW])
+    assert result.exit_code == 0, result.output
+    assert "the shipped layouts are not edited" in " ".join(result.output.split())
+    assert LAYOUTS_PATH.read_bytes() == shipped
+    assert set(load_layouts(tmp_path / "layouts" / "shelves.yaml")) == {"store_stock", "low"}
+    assert "low" in runner.invoke(app, ["layout", "list"]).output

@@ -230,7 +230,8 @@ def run_oblique(
         across = float((p_w[:2] - site.container_center_xy_m) @ cy)
         along = toward_robot if abs(across) < 0.03 else math.copysign(1.0, across) * cy
         rot = top_down_tcp(math.atan2(along[1], along[0]))
-        assert abs(rot[:, 1] @ axis_w) > 0.99  # the TCP's y is its closing axis
+        if abs(rot[:, 1] @ axis_w) < 0.99:  # the TCP's y is its closing axis
+            raise CalibrationError("the grasp's closing axis is not the container's x")
         top_w = (b2w @ np.array([0.0, 0.0, floor_z + item.height_m, 1.0]))[2]
         palm = robot.model.gripper.palm_offset_m  # the palm's face above the TCP
         grip_z = max(top_w - palm + CLEAR_M, floor_w + PAD_HALF_M + CLEAR_M)
@@ -267,7 +268,12 @@ def run_oblique(
             robot.move_tcp(clear, move_s)
         except MoveFailed as exc:
             skipped.append(f"ball {n + 1} ({stage}): {exc}")
-            robot.move_tcp(high, move_s)
+            # Open, straight up from wherever the hand stopped, then away.
+            robot.gripper(opening)
+            now = robot.tcp_to_world(robot.still_joints())
+            up = now.copy()
+            up[2, 3] = high[2, 3]
+            robot.move_line(now, up, move_s)
             robot.move_tcp(clear, move_s)
             continue
         after, _ = measure.items()

@@ -22,6 +22,7 @@ import numpy as np
 import typer
 import yaml
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from cli.errors import config_errors, err_console
@@ -377,7 +378,9 @@ def calibrate(
         with config_errors():
             setup = prepare(scene, camera, poses, frames, grasps)
     except (CalibrationError, ValueError) as exc:
-        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        err_console.print(
+            f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True
+        )
         raise typer.Exit(2) from None
     run_dir = Path("runs") / f"calibrate-{camera}-{datetime.now():%Y%m%d-%H%M%S}"
     say = (lambda m: None) if as_json else (lambda m: console.print(f"[dim]{m}[/]"))
@@ -387,7 +390,7 @@ def calibrate(
                 setup, run_dir, seed=seed, realtime_factor=realtime_factor, say=say
             )
     except (CalibrationError, MoveFailed) as exc:
-        err_console.print(f"[bold red]calibration failed:[/] {exc}", highlight=False)
+        err_console.print(f"[bold red]calibration failed:[/] {escape(str(exc))}", highlight=False)
         raise typer.Exit(1) from None
     result, oblique = outcome.result, outcome.oblique
     path = out or calibration_path(camera)

@@ -13,6 +13,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from bench.calibration import (
@@ -163,7 +164,9 @@ def calibration(
             counts = _pose_counts(poses)
             setups = {n: prepare(SCENE, CAMERA, n, frames) for n in counts}
     except (CalibrationError, ValueError) as exc:
-        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        err_console.print(
+            f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True
+        )
         raise typer.Exit(2) from None
     root = Path("runs") / f"experiment-calibration-{datetime.now():%Y%m%d-%H%M%S}"
     with progress_bar(progress_console) as bar:

@@ -167,8 +167,9 @@ def table(s: dict) -> Table:
     bands = s["off_axis"]
     after = s["off_axis_corrected"] if corrected else [None] * len(bands)
     for band, fixed in zip(bands, after, strict=True):
-        hi = f"{band['to_m'] * 100:.0f}" if band["to_m"] < 1 else ""
-        t.add_row(f"  xy at {band['from_m'] * 100:.0f}-{hi} cm off axis", _stats(band["xy_mm"]), "")
+        lo = f"{band['from_m'] * 100:.0f}"
+        span = f"{lo}-{band['to_m'] * 100:.0f}" if band["to_m"] < 1 else f"{lo}+"
+        t.add_row(f"  xy at {span} cm off axis", _stats(band["xy_mm"]), "")
         if fixed is not None:
             t.add_row("    corrected", _stats(fixed["xy_mm"]), "")
     return t

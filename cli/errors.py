@@ -8,6 +8,7 @@ from contextlib import contextmanager
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from services.common.yamlio import ConfigError
 from services.security.certs import CertError
@@ -20,5 +21,7 @@ def config_errors() -> Iterator[None]:
     try:
         yield
     except (ConfigError, CertError) as exc:
-        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        err_console.print(
+            f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True
+        )
         raise typer.Exit(2) from None

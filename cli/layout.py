@@ -19,6 +19,7 @@ from typing import Annotated
 import msgspec
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Column, Table
 
 from cli.errors import config_errors, err_console
@@ -81,13 +82,15 @@ def main(
 
 def _reject(path: Path, problem: str) -> typer.Exit:
     err_console.print(
-        f"[bold red]error:[/] {problem}; {path} is unchanged", highlight=False, soft_wrap=True
+        f"[bold red]error:[/] {escape(problem)}; {escape(str(path))} is unchanged",
+        highlight=False,
+        soft_wrap=True,
     )
     return typer.Exit(2)
 
 
 def _fail(problem: str) -> typer.Exit:
-    err_console.print(f"[bold red]error:[/] {problem}", highlight=False, soft_wrap=True)
+    err_console.print(f"[bold red]error:[/] {escape(problem)}", highlight=False, soft_wrap=True)
     return typer.Exit(2)
 
 
@@ -241,7 +244,7 @@ def show(
             f"{r.reference_m[0]:.3f}",
             f"{r.reference_m[1]:.3f}",
             f"{r.spacing_m:.3f}",
-            f"+{r.along.value}",
+            r.along.value,
             f"{r.yaw_deg:g}",
         )
     console.print(table)
@@ -369,6 +372,20 @@ def render(
     """Draw a layout over its shelf: the front view and each tier's top view."""
     from cli.layout_render import render_layout
 
+    if out.suffix.lower() != ".png":
+        err_console.print(
+            f"[bold red]error:[/] --out {escape(str(out))}: give a file name ending in .png",
+            highlight=False,
+            soft_wrap=True,
+        )
+        raise typer.Exit(2)
+    if not out.parent.is_dir():
+        err_console.print(
+            f"[bold red]error:[/] --out {escape(str(out))}: no folder {escape(str(out.parent))}",
+            highlight=False,
+            soft_wrap=True,
+        )
+        raise typer.Exit(2)
     path: Path = ctx.obj
     _, lay = _layout(path, name)
     with config_errors():

@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from cli.errors import err_console
@@ -84,7 +85,7 @@ def pack(
                 frame, size, config=TrayConfig(mask=MaskConfig(mm_per_px=mm_per_px))
             )
         except TrayNotFound as exc:
-            err_console.print(f"[bold red]tray not found:[/] {exc}")
+            err_console.print(f"[bold red]tray not found:[/] {escape(str(exc))}")
             raise typer.Exit(1) from None
     spec_gripper = GripperSpec(opening_mm=spec.robot.gripper_opening_m * 1000) if gripper else None
     placement = plan_placement(

@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from cli.errors import config_errors, err_console
@@ -41,7 +42,7 @@ def scene_with_tray(scene: str, tray: str | None) -> tuple[Scene, str, TraySize]
         name = tray_name(spec, tray)
         return spec, name, tray_size(spec, name, sizes)
     except ValueError as exc:
-        err_console.print(f"[bold red]error:[/] {exc}", highlight=False)
+        err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
         raise typer.Exit(2) from None
 
 
@@ -206,7 +207,9 @@ def tray(
         try:
             state = perceive_tray(frame, size, config=config)
         except TrayNotFound as exc:
-            console.print(f"[bold red]tray not found:[/] {exc} (frame: {out}/tray_rgb.png)")
+            console.print(
+                f"[bold red]tray not found:[/] {escape(str(exc))} (frame: {out}/tray_rgb.png)"
+            )
             raise typer.Exit(1) from None
     _write_rgb(out / "tray_overlay.png", tray_overlay(frame.rgb, state))
     _write_rgb(out / "tray_top_view.png", state.top_view)

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Annotated
 import cv2
 import numpy as np
 import typer
+from rich.markup import escape
 from rich.table import Table
 
 from cli.errors import config_errors
@@ -405,7 +406,7 @@ def tune(ctx: typer.Context, category: CategoryArg, images: ImagesOpt) -> None:
                 continue
             candidates = with_selected(candidates, int(choice))
         except (PromptEditError, ValueError) as exc:
-            console.print(f"[bold red]rejected:[/] {exc}")
+            console.print(f"[bold red]rejected:[/] {escape(str(exc))}")
             continue
         with config_errors():
             path = save_category(candidates, folder_to_edit(ctx))

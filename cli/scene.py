@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Column, Table
 
 from cli.errors import config_errors
@@ -183,7 +184,7 @@ def _aim(world, spec, look_at: str, standoff_m: float) -> None:
     try:
         aimed = aim_camera(robot.description, spec, q, target, standoff_m)
     except ValueError as exc:
-        console.print(f"[red]error:[/] {exc}", highlight=False)
+        console.print(f"[red]error:[/] {escape(str(exc))}", highlight=False)
         raise typer.Exit(2) from None
     qpos = np.array([aimed[n] for n in robot.joint_names])
     robot.articulation.set_qpos(qpos)

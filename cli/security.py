@@ -14,6 +14,7 @@ from typing import Annotated
 import typer
 import zenoh
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from cli.errors import config_errors
@@ -53,7 +54,7 @@ def certs_init(
     try:
         files = init_certs(directory, hosts=host or [], days=days, force=force)
     except (CertError, ValueError) as exc:
-        console.print(f"[bold red]error:[/] {exc}", highlight=False)
+        console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
         raise typer.Exit(2) from None
     console.print(
         f"wrote {len(files)} files to {directory}: ca.pem, ca.key and a certificate and key "
@@ -297,7 +298,9 @@ def check(
                         first.get(HEAD, timeout_s=180.0)
                 findings = probe(folder, stack.endpoint, say)
         except RuntimeError as exc:
-            console.print(f"[bold red]error:[/] {exc}; logs in {log_dir}", highlight=False)
+            console.print(
+                f"[bold red]error:[/] {escape(str(exc))}; logs in {log_dir}", highlight=False
+            )
             raise typer.Exit(1) from None
     passed = sum(f.ok for f in findings)
     if as_json:

@@ -6,6 +6,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from cli.bus import cli_session
 from services.bus import keys
@@ -22,7 +23,7 @@ def _send(cmd: SimCommand, connect: list[str] | None, timeout_s: float = 30.0) -
         try:
             st = call(session, keys.SIM_CONTROL, cmd, SimStatus, timeout_s=timeout_s)
         except RpcError as exc:
-            console.print(f"[red]error:[/] {exc}")
+            console.print(f"[red]error:[/] {escape(str(exc))}")
             raise typer.Exit(1) from None
     state = "paused" if st.paused else "running"
     cameras, lidars = ", ".join(st.cameras) or "-", ", ".join(st.lidars) or "-"

@@ -2,7 +2,7 @@
 # rows. A row: `count` items of product `type` standing on tier `tier`'s board at
 # `yaw_deg`, the first one's centre at `reference_m` [x, y] (the board's frame: its centre,
 # x along it, y its depth, front edge at -y), each next `spacing_m` further along `along`
-# (+x or +y). Edit with `stowbot layout add|edit|remove`.
+# (x or y). Edit with `stowbot layout add|edit|remove`.
 layouts:
   store_stock:
     scene: store_stock

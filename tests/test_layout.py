@@ -217,3 +217,22 @@ def test_an_edit_elsewhere_goes_to_this_folder_not_the_shipped_file(
     assert LAYOUTS_PATH.read_bytes() == shipped
     assert set(load_layouts(tmp_path / "layouts" / "shelves.yaml")) == {"store_stock", "low"}
     assert "low" in runner.invoke(app, ["layout", "list"]).output
+
+
+def test_a_bad_value_shows_in_the_error_as_given(layouts_file: Path) -> None:
+    """The problem text reaches the terminal as written: list values such as [nan, -0.16]
+    are not taken for console markup and dropped."""
+    row = ",".join("x=nan" if part.startswith("x=") else part for part in ROW.split(","))
+    result = _run(layouts_file, "add", "x", "--scene", "store_stock", "--row", row)
+    assert result.exit_code == 2
+    assert "nan" in result.output and "[" in result.output
+
+
+@pytest.mark.parametrize("out", ["layout.jpgg", "layout", "no/such/folder/layout.png"])
+def test_render_refuses_what_is_not_a_png_file(tmp_path: Path, out: str) -> None:
+    target = tmp_path / out
+    result = runner.invoke(
+        app, ["layout", "--file", str(LAYOUTS_PATH), "render", "store_stock", "--out", str(target)]
+    )
+    assert result.exit_code == 2, result.output
+    assert "error:" in result.output and not target.exists()

@@ -116,6 +116,8 @@ class ObliqueSpec(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
 
     def __post_init__(self) -> None:
         _finite("center_xy_m", *self.center_xy_m)
+        if self.grasps < 0:
+            raise FieldProblem(("grasps",), f"grasps must be >= 0, got {self.grasps}")
         if not (1 <= len(self.coefficients) <= 3):
             raise FieldProblem(("coefficients",), "coefficients: 1 to 3 numbers")
         _finite("coefficients", *self.coefficients)

@@ -1,19 +1,21 @@
 """Calibration grasps for the oblique-view correction (store paper II.B.3, stage 1).
 
 The container's camera looks down from above its centre; an item off that centre is seen
-partly from the side, so its measured centre lies farther out than it is, more the farther
-out it stands. The paper fits that error from rice balls grasped beforehand at several
-places in the container. Here the grasp itself says where a ball is: the gripper's two
-fingers are driven as one (the 2F-85's single motor), so closing them on a ball slides it
-until it sits midway between them, on the TCP's closing axis. After each close the fingers
-open, the arm leaves the camera's view and the camera measures the ball again: along the
-closing axis its true place is the TCP's (the robot's own kinematics), its measured one the
-container detection's. Across the closing axis the grasp says nothing; the radial model
+partly from the side, so its measured centre shifts along the line from the camera's
+centre, more the farther out it stands (outwards or inwards: which of its faces the camera
+sees, and which its depth edges lose, decide; the fit says). The paper fits that error from
+rice balls grasped beforehand at several places in the container. Here the grasp itself
+says where a ball is: the gripper's two fingers are driven as one (the 2F-85's single
+motor), so a ball taken in them sits midway between them, on the TCP's closing axis. Each
+ball is taken, lifted 3 cm, set down again and let go by a few mm; the arm leaves the
+camera's view and the camera measures the ball again: along the closing axis its true place
+is the TCP's (the robot's own kinematics), its measured one the container detection's.
+Across the closing axis the grasp says nothing; the radial model
 (:func:`fit_oblique_along`) is fitted from the along-axis components.
 
-The calibration set (:data:`OBLIQUE_SET`) stands rice balls upright at nine places spread
-from the camera's centre to the container's corners, each with room around it for the open
-fingers; ``stowbot calibrate --grasps`` puts it in the container of the scene it runs.
+The calibration set (:data:`OBLIQUE_SET`) stands rice balls upright at seven places, from
+under the camera's centre to 0.2 m out, each with room around it for the open fingers;
+``stowbot calibrate --grasps`` puts it in the container of the scene it runs.
 """
 
 from __future__ import annotations

@@ -4,10 +4,12 @@ Up to three rice balls of one type are taken at once, from their column's -x end
 container detection's groups: :class:`services.perception.messages.ItemGroup`, n = 1, 2, 3
 consecutive items and their eq. 1 centroid and outer width). A grasp of n is checked against
 the detection: n items of the type seen, their combined width within the gripper's opening
-(with room for the fingers to close on them), the centroid reachable; if it fails one item is
-dropped and the smaller grasp checked, down to one. A transport whose planning fails (nothing
-of the type seen, or not any more) is tried again on a fresh detection up to ``attempts``
-times within ``timeout_s``, then given up so the task goes on to the next.
+(with room for the fingers to close on them), optionally the gap behind the group for the far
+finger (``GraspLimits.min_gap_m``: the next item of the column must stand at least that far
+from the group's far edge), the centroid reachable; if a check fails one item is dropped and
+the smaller grasp checked, down to one. A transport whose planning fails (nothing of the type
+seen, or no grasp fits) is tried again on a fresh detection up to ``attempts`` times, the
+timeout checked between tries, then given up so the task goes on to the next.
 """
 
 from __future__ import annotations
@@ -47,14 +49,15 @@ class PlanFailure:
 class GraspLimits:
     max_opening_m: float  # the gripper's stroke
     margin_m: float = 0.008  # the fingers open this much wider than the group, in all
-    finger_m: float = 0.012  # a finger's thickness along the closing axis
-    # The gap the far finger needs behind the group (to the column's next item); None: not
-    # checked (the nearest end of a column is open).
+    # The gap the far finger needs behind the group (to the column's next item: a finger's
+    # thickness and its clearance); None: not checked (the near end of a column is open).
     min_gap_m: float | None = None
 
     def __post_init__(self) -> None:
-        if not self.max_opening_m > 0 or not self.margin_m >= 0 or not self.finger_m >= 0:
-            raise ValueError("the gripper's opening must be positive, margins non-negative")
+        if not self.max_opening_m > 0 or not self.margin_m >= 0:
+            raise ValueError("the gripper's opening must be positive, its margin non-negative")
+        if self.min_gap_m is not None and not self.min_gap_m >= 0:
+            raise ValueError("min_gap_m must be non-negative")
 
 
 def _column(reply: ContainerReply, type_: str) -> ColumnItems | None:

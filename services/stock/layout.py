@@ -54,7 +54,7 @@ HEADER = (
     "# rows. A row: `count` items of product `type` standing on tier `tier`'s board at\n"
     "# `yaw_deg`, the first one's centre at `reference_m` [x, y] (the board's frame: its centre,\n"
     "# x along it, y its depth, front edge at -y), each next `spacing_m` further along `along`\n"
-    "# (+x or +y). Edit with `stowbot layout add|edit|remove`.\n"
+    "# (x or y). Edit with `stowbot layout add|edit|remove`.\n"
 )
 
 

@@ -47,8 +47,9 @@ RowOpt = Annotated[
     list[str] | None,
     typer.Option(
         "--row",
-        help="A row: tier=1,type=rice_ball,count=9,x=-0.16,y=-0.162,spacing=0.04"
-        "[,along=y][,yaw=0]; repeat for more rows.",
+        help="A row, keys comma-separated: tier=1, type=rice_ball, count=9, x=-0.16, "
+        "y=-0.162, spacing=0.04 [, along=x|y] [, yaw=0] (x, y: the first item's centre on "
+        "the board, m); repeat for more rows.",
     ),
 ]
 ROW_KEYS = {

@@ -38,6 +38,13 @@ def _stats(values: list[float], signed: bool = False) -> str:
     return f"{v.mean():.1f} / {np.percentile(v, 95):.1f} / {v.max():.1f}"
 
 
+def _seeds(seeds: list[int]) -> str:
+    """0-9 for a run of seeds, else the list."""
+    if len(seeds) > 2 and seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}-{seeds[-1]}"
+    return ", ".join(map(str, seeds))
+
+
 def summary(f: ContainerFigures) -> dict:
     """The experiment's figures (what --json prints and the table shows)."""
     ious = f.ious()
@@ -114,7 +121,7 @@ def summary(f: ContainerFigures) -> dict:
 
 def table(s: dict) -> Table:
     t = Table(
-        title=f"Container detection: {s['frames']} frames, seeds {s['seeds']}",
+        title=f"Container detection: {s['frames']} frames, seeds {_seeds(s['seeds'])}",
         title_justify="left",
         caption="mm: mean / 95th percentile / worst, or mean +- sd (signed). Centroid "
         + (

@@ -19,10 +19,9 @@ from typing import Annotated
 import msgspec
 import typer
 from rich.console import Console
-from rich.markup import escape
 from rich.table import Column, Table
 
-from cli.errors import config_errors, err_console
+from cli.errors import config_errors, refused
 from services.stock.display import display_positions
 from services.stock.layout import (
     LAYOUTS_ENV,
@@ -81,20 +80,6 @@ def main(
     ctx.obj = file or layouts_path()
 
 
-def _reject(path: Path, problem: str) -> typer.Exit:
-    err_console.print(
-        f"[bold red]error:[/] {escape(problem)}; {escape(str(path))} is unchanged",
-        highlight=False,
-        soft_wrap=True,
-    )
-    return typer.Exit(2)
-
-
-def _fail(problem: str) -> typer.Exit:
-    err_console.print(f"[bold red]error:[/] {escape(problem)}", highlight=False, soft_wrap=True)
-    return typer.Exit(2)
-
-
 def _load(path: Path) -> dict[str, ShelfLayout]:
     with config_errors():
         return load_layouts(path)
@@ -103,7 +88,9 @@ def _load(path: Path) -> dict[str, ShelfLayout]:
 def _layout(path: Path, name: str) -> tuple[dict[str, ShelfLayout], ShelfLayout]:
     layouts = _load(path)
     if name not in layouts:
-        raise _fail(f"no layout named {name!r} in {path}; layouts: {', '.join(layouts) or 'none'}")
+        raise refused(
+            f"no layout named {name!r} in {path}; layouts: {', '.join(layouts) or 'none'}"
+        )
     return layouts, layouts[name]
 
 
@@ -156,7 +143,7 @@ def _save(path: Path, layouts: dict[str, ShelfLayout], message: str) -> None:
     try:
         save_layouts(layouts, target)
     except (ValueError, msgspec.ValidationError) as exc:
-        raise _reject(target, str(exc)) from None
+        raise refused(unchanged=target, problem=str(exc)) from None
     console.print(message, highlight=False)
     if made:
         console.print(
@@ -286,19 +273,24 @@ def add(
     path: Path = ctx.obj
     layouts = _load(path)
     if not NAME_PATTERN.match(name):
-        raise _reject(path, f"layout name {name!r} must {NAME_RULE}")
+        raise refused(unchanged=path, problem=f"layout name {name!r} must {NAME_RULE}")
     if name in layouts:
-        raise _reject(path, f"layout {name!r} exists (use `stowbot layout edit {name}`)")
+        raise refused(
+            unchanged=path, problem=f"layout {name!r} exists (use `stowbot layout edit {name}`)"
+        )
     if not row:
-        raise _reject(path, "give the rows: --row tier=..,type=..,count=..,x=..,y=..,spacing=..")
+        raise refused(
+            unchanged=path,
+            problem="give the rows: --row tier=..,type=..,count=..,x=..,y=..,spacing=..",
+        )
     try:
         rows = [_row(_row_fields(r)) for r in row]
     except ValueError as exc:
-        raise _reject(path, str(exc)) from None
+        raise refused(unchanged=path, problem=str(exc)) from None
     try:
         lay = ShelfLayout(scene=scene, shelf=shelf, rows=rows)
     except ValueError as exc:
-        raise _reject(path, str(exc)) from None
+        raise refused(unchanged=path, problem=str(exc)) from None
     _save(path, {**layouts, name: lay}, f"added {name}: {len(rows)} rows, {lay.item_count} items")
 
 
@@ -325,7 +317,10 @@ def edit(
     path: Path = ctx.obj
     layouts, lay = _layout(path, name)
     if not (scene or shelf or row or set_row or drop):
-        raise _reject(path, "nothing to change: give --scene, --shelf, --row, --set or --drop")
+        raise refused(
+            unchanged=path,
+            problem="nothing to change: give --scene, --shelf, --row, --set or --drop",
+        )
     rows = list(lay.rows)
     try:
         if row:
@@ -344,7 +339,7 @@ def edit(
             del rows[i]
         new = ShelfLayout(scene=scene or lay.scene, shelf=shelf or lay.shelf, rows=rows)
     except ValueError as exc:
-        raise _reject(path, str(exc)) from None
+        raise refused(unchanged=path, problem=str(exc)) from None
     _save(path, {**layouts, name: new}, f"edited {name}: {len(rows)} rows, {new.item_count} items")
 
 
@@ -374,19 +369,9 @@ def render(
     from cli.layout_render import render_layout
 
     if out.suffix.lower() != ".png":
-        err_console.print(
-            f"[bold red]error:[/] --out {escape(str(out))}: give a file name ending in .png",
-            highlight=False,
-            soft_wrap=True,
-        )
-        raise typer.Exit(2)
+        raise refused(f"--out {out}: give a file name ending in .png")
     if not out.parent.is_dir():
-        err_console.print(
-            f"[bold red]error:[/] --out {escape(str(out))}: no folder {escape(str(out.parent))}",
-            highlight=False,
-            soft_wrap=True,
-        )
-        raise typer.Exit(2)
+        raise refused(f"--out {out}: no folder {out.parent}")
     path: Path = ctx.obj
     _, lay = _layout(path, name)
     with config_errors():

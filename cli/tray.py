@@ -15,7 +15,7 @@ import typer
 from rich.console import Console
 from rich.table import Column, Table
 
-from cli.errors import config_errors, err_console
+from cli.errors import config_errors, refused
 from services.world.spec import list_scenes
 from services.world.trays import (
     TRAYS_ENV,
@@ -56,11 +56,6 @@ def main(
     ctx.obj = file or trays_path()
 
 
-def _reject(path: Path, problem: str) -> typer.Exit:
-    err_console.print(f"[bold red]error:[/] {problem}; {path} is unchanged", highlight=False)
-    return typer.Exit(2)
-
-
 def _scenes_using(name: str) -> list[str]:
     """Scenes whose furniture names this tray size (text search: scenes may be invalid)."""
     return [p.stem for p in list_scenes() if f"tray: {name}" in p.read_text(encoding="utf-8")]
@@ -71,7 +66,7 @@ def _save(path: Path, trays: dict[str, TraySize], message: str) -> None:
     try:
         save_trays(trays, target)
     except (ValueError, msgspec.ValidationError) as exc:
-        raise _reject(target, str(exc)) from None
+        raise refused(unchanged=target, problem=str(exc)) from None
     console.print(message)
     if made:
         console.print(
@@ -86,7 +81,7 @@ def _size(path: Path, name: str, **fields: object) -> TraySize:
     try:
         return TraySize(**fields)  # type: ignore[arg-type]
     except (ValueError, TypeError) as exc:
-        raise _reject(path, f"tray {name!r}: {exc}") from None
+        raise refused(unchanged=path, problem=f"tray {name!r}: {exc}") from None
 
 
 def _trays_with(ctx: typer.Context, name: str) -> tuple[Path, dict[str, TraySize]]:
@@ -95,7 +90,9 @@ def _trays_with(ctx: typer.Context, name: str) -> tuple[Path, dict[str, TraySize
     with config_errors():
         trays = load_trays(path)
     if name not in trays:
-        raise _reject(path, f"no tray named {name!r}; trays: {', '.join(trays) or 'none'}")
+        raise refused(
+            unchanged=path, problem=f"no tray named {name!r}; trays: {', '.join(trays) or 'none'}"
+        )
     return path, trays
 
 
@@ -143,9 +140,11 @@ def add(
     try:
         check_tray_name(name)
     except ValueError as exc:
-        raise _reject(path, str(exc)) from None
+        raise refused(unchanged=path, problem=str(exc)) from None
     if name in trays:
-        raise _reject(path, f"tray {name!r} exists (use `stowbot tray edit {name}`)")
+        raise refused(
+            unchanged=path, problem=f"tray {name!r} exists (use `stowbot tray edit {name}`)"
+        )
     extra = {"color": color} if color is not None else {}
     size = _size(
         path, name, width_mm=width_mm, depth_mm=depth_mm, rim_height_mm=rim_height_mm, **extra
@@ -181,8 +180,9 @@ def edit(
         if v is not None
     }
     if not changes:
-        raise _reject(
-            path, "nothing to change: give --width-mm, --depth-mm, --rim-height-mm or --color"
+        raise refused(
+            unchanged=path,
+            problem="nothing to change: give --width-mm, --depth-mm, --rim-height-mm or --color",
         )
     size = _size(path, name, **{**msgspec.structs.asdict(trays[name]), **changes})
     _save(
@@ -202,7 +202,8 @@ def remove(
     path, trays = _trays_with(ctx, name)
     users = _scenes_using(name)
     if users and not force:
-        raise _reject(
-            path, f"tray {name!r} is used by scenes {', '.join(users)} (--force removes it)"
+        raise refused(
+            unchanged=path,
+            problem=f"tray {name!r} is used by scenes {', '.join(users)} (--force removes it)",
         )
     _save(path, {k: v for k, v in trays.items() if k != name}, f"removed {name}")

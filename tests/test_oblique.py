@@ -45,7 +45,7 @@ def _grasps(c1: float, noise_m: float = 0.0, seed: int = 0) -> ObliqueRun:
                 axis=axis,
             )
         )
-    return ObliqueRun(grasps=grasps, skipped=[], center_xy_m=CENTRE, floor_z_m=0.0)
+    return ObliqueRun(grasps=grasps, skipped=[], center_xy_m=CENTRE)
 
 
 def test_the_radial_error_is_recovered_from_along_axis_truths() -> None:
@@ -73,7 +73,7 @@ def test_grasps_that_see_no_radial_shift_along_their_axis_are_refused() -> None:
     with pytest.raises(CalibrationError, match="away from the camera's centre"):
         fit_oblique_along(meas, np.zeros(3), axes, (0.0, 0.0))
     with pytest.raises(CalibrationError, match="no calibration grasp"):
-        fit_run(ObliqueRun(grasps=[], skipped=["ball 1: x"], center_xy_m=CENTRE, floor_z_m=0))
+        fit_run(ObliqueRun(grasps=[], skipped=["ball 1: x"], center_xy_m=CENTRE))
 
 
 def test_the_axis_meets_the_floor_under_a_tilted_camera() -> None:

@@ -166,7 +166,6 @@ class ObliqueRun:
     grasps: list[ObliqueGrasp]
     skipped: list[str]  # why a ball gave no grasp
     center_xy_m: np.ndarray  # the camera's axis on the floor (UR base frame)
-    floor_z_m: float  # UR base frame
 
 
 class _Measurer:
@@ -207,14 +206,13 @@ def run_oblique(
     q = robot.still_joints()
     b2w = robot.arm_base_to_world(q)
     w2b = np.linalg.inv(b2w)
-    c2w = camera_to_world
-    measure = _Measurer(session, layout, site.camera.name, c2w, w2b)
+    measure = _Measurer(session, layout, site.camera.name, camera_to_world, w2b)
     clear = robot.tcp_to_world(q)  # where the arm waits while the camera looks
     items, floor_z = measure.items()
     if not items:
         raise CalibrationError("the container camera found no items for calibration grasps")
     floor_w = (b2w @ np.array([0.0, 0.0, floor_z, 1.0]))[2]
-    center = (w2b @ np.array([*axis_center_xy(c2w, floor_w), floor_w, 1.0]))[:2]
+    center = (w2b @ np.array([*axis_center_xy(camera_to_world, floor_w), floor_w, 1.0]))[:2]
     # The closing axis along the container's x (its columns). top_down_tcp(a) puts the TCP's
     # z, on whose side the suction pad stands, against the direction a: a ball off the middle
     # column has the pad turned towards the middle; one on it, towards the robot.
@@ -285,7 +283,7 @@ def run_oblique(
             continue
         _, m = min(near, key=lambda iq: float(np.linalg.norm(iq[1][:2] - tcp_b[:2])))
         done.append(ObliqueGrasp(before_m=p, measured_m=m, tcp_m=tcp_b, axis=axis_b))
-    return ObliqueRun(grasps=done, skipped=skipped, center_xy_m=center, floor_z_m=floor_z)
+    return ObliqueRun(grasps=done, skipped=skipped, center_xy_m=center)
 
 
 def fit_run(run: ObliqueRun, degree: int = 1) -> ObliqueCorrection:

@@ -215,3 +215,9 @@ def atomic_write_text(path: Path | str, text: str, backup: bool = False) -> None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def yaml_number(v: float) -> str:
+    """Shortest text that reads back as the same float (integers without a decimal point),
+    for files written line by line."""
+    return str(int(v)) if float(v).is_integer() else repr(float(v))

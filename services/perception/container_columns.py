@@ -154,6 +154,27 @@ def _floor_z(view: ContainerView, xy: np.ndarray) -> float:
     return float(-(n[0] * xy[0] + n[1] * xy[1] + d) / n[2])
 
 
+def _left_out_because(item: Item, layout: ContainerLayout) -> str | None:
+    """Why ``item`` is no product to take (a sliver, or overturned past a threshold)."""
+    width_mm = item.width_m * 1e3
+    if item.width_m < layout.min_width_m:
+        return (
+            f"{width_mm:.0f} mm along the columns (under {layout.min_width_m * 1e3:.0f} mm): "
+            "a rim or wall, no product"
+        )
+    if item.width_m > layout.max_width_m:
+        return (
+            f"{width_mm:.0f} mm along the columns (over {layout.max_width_m * 1e3:.0f} mm): "
+            "overturned"
+        )
+    if item.area_m2 > layout.max_area_m2:
+        return (
+            f"{item.area_m2 * 1e4:.0f} cm^2 from above (over {layout.max_area_m2 * 1e4:.0f} "
+            "cm^2): overturned"
+        )
+    return None
+
+
 def columns(items: list[Item], layout: ContainerLayout) -> tuple[list[Column], list[LeftOut]]:
     """Items clustered to the nearest baseline, ordered along their column, grouped; the
     overturned (past a threshold) and slivers narrower than any product left out."""
@@ -161,32 +182,9 @@ def columns(items: list[Item], layout: ContainerLayout) -> tuple[list[Column], l
     baselines = np.array([c.baseline_m for c in layout.columns])
     left_out = []
     for item in items:
-        if item.width_m < layout.min_width_m:
-            left_out.append(
-                LeftOut(
-                    item=item,
-                    reason=f"{item.width_m * 1e3:.0f} mm along the columns "
-                    f"(under {layout.min_width_m * 1e3:.0f} mm): a rim or wall, no product",
-                )
-            )
-            continue
-        if item.width_m > layout.max_width_m:
-            left_out.append(
-                LeftOut(
-                    item=item,
-                    reason=f"{item.width_m * 1e3:.0f} mm along the columns "
-                    f"(over {layout.max_width_m * 1e3:.0f} mm): overturned",
-                )
-            )
-            continue
-        if item.area_m2 > layout.max_area_m2:
-            left_out.append(
-                LeftOut(
-                    item=item,
-                    reason=f"{item.area_m2 * 1e4:.0f} cm^2 from above "
-                    f"(over {layout.max_area_m2 * 1e4:.0f} cm^2): overturned",
-                )
-            )
+        reason = _left_out_because(item, layout)
+        if reason is not None:
+            left_out.append(LeftOut(item=item, reason=reason))
             continue
         across = 0.5 * (item.across_m[0] + item.across_m[1])
         out[int(np.argmin(np.abs(baselines - across)))].items.append(item)

@@ -110,7 +110,7 @@ _DETECTORS: dict[tuple[str, ...], cv2.aruco.ArucoDetector] = {}
 def _detector(dictionaries: tuple[str, ...]) -> cv2.aruco.ArucoDetector:
     """One detector for all of ``dictionaries``: the image is thresholded and its candidate
     squares found once, then each is read against every dictionary (OpenCV's
-    detectMarkersMultiDict: 6-9 ms on a 1440 x 1080 frame against 8.5 ms a dictionary run
+    detectMarkersMultiDict: 5.7-8.6 ms on a 1440 x 1080 frame against 8.5 ms a dictionary run
     one by one, the same corners)."""
     if dictionaries not in _DETECTORS:
         params = cv2.aruco.DetectorParameters()

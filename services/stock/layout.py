@@ -36,6 +36,7 @@ from services.common.yamlio import (
     convert_typed,
     load_typed,
     parse_with_lines,
+    yaml_number,
 )
 from services.world.catalog import ObjectModel, load_catalog
 from services.world.geometry import part_points
@@ -280,10 +281,6 @@ def load_layouts(path: Path | None = None) -> dict[str, ShelfLayout]:
     return load_typed(path or layouts_path(), ShelvesFile, lambda f: check_file(f.layouts)).layouts
 
 
-def _number(v: float) -> str:
-    return str(int(v)) if float(v).is_integer() else repr(float(v))
-
-
 def dump_layouts(layouts: dict[str, ShelfLayout]) -> str:
     """The YAML text of a layouts file: one block per layout, a row on a line of its own."""
     lines = [HEADER.rstrip("\n"), "layouts:"]
@@ -295,11 +292,11 @@ def dump_layouts(layouts: dict[str, ShelfLayout]) -> str:
             "    rows:",
         ]
         for r in layout.rows:
-            x, y = (_number(v) for v in r.reference_m)
+            x, y = (yaml_number(v) for v in r.reference_m)
             lines.append(
                 f"      - {{tier: {r.tier}, type: {r.type}, count: {r.count}, "
-                f"reference_m: [{x}, {y}], spacing_m: {_number(r.spacing_m)}, "
-                f"along: {r.along.value}, yaw_deg: {_number(r.yaw_deg)}}}"
+                f"reference_m: [{x}, {y}], spacing_m: {yaml_number(r.spacing_m)}, "
+                f"along: {r.along.value}, yaw_deg: {yaml_number(r.yaw_deg)}}}"
             )
     return "\n".join(lines) + "\n"
 

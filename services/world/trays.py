@@ -16,7 +16,13 @@ from pathlib import Path
 import msgspec
 
 from services.common.operator_files import for_editing, in_use
-from services.common.yamlio import atomic_write_text, convert_typed, load_typed, parse_with_lines
+from services.common.yamlio import (
+    atomic_write_text,
+    convert_typed,
+    load_typed,
+    parse_with_lines,
+    yaml_number,
+)
 from services.world.spec import FurnitureKind, Scene
 
 TRAYS_PATH = Path(__file__).resolve().parents[2] / "layouts" / "trays.yaml"
@@ -96,21 +102,16 @@ def tray_size(spec: Scene, name: str, sizes: dict[str, TraySize]) -> TraySize:
     return sizes[kind]
 
 
-def _number(v: float) -> str:
-    """Shortest text that reads back as the same float (integers without a decimal point)."""
-    return str(int(v)) if float(v).is_integer() else repr(float(v))
-
-
 def dump_trays(trays: dict[str, TraySize]) -> str:
     """The YAML text of a trays file (header comment, one block per tray, in ``trays`` order)."""
     lines = [HEADER.rstrip("\n"), "trays:"]
     for name, t in trays.items():
         lines += [
             f"  {name}:",
-            f"    width_mm: {_number(t.width_mm)}",
-            f"    depth_mm: {_number(t.depth_mm)}",
-            f"    rim_height_mm: {_number(t.rim_height_mm)}",
-            f"    color: [{', '.join(_number(c) for c in t.color)}]",
+            f"    width_mm: {yaml_number(t.width_mm)}",
+            f"    depth_mm: {yaml_number(t.depth_mm)}",
+            f"    rim_height_mm: {yaml_number(t.rim_height_mm)}",
+            f"    color: [{', '.join(yaml_number(c) for c in t.color)}]",
         ]
     return "\n".join(lines) + "\n"
 

@@ -5,11 +5,11 @@
 containers:
   store_stock:
     furniture: container
-    # scenes/store_stock.yaml: salmon, tuna, kelp at y = -0.11, 0, 0.11
+    # scenes/store_stock.yaml: salmon, tuna, kelp at y = -0.12, 0, 0.12
     columns:
-      - {type: rice_ball, baseline_m: -0.11}
+      - {type: rice_ball, baseline_m: -0.12}
       - {type: rice_ball_tuna, baseline_m: 0.0}
-      - {type: rice_ball_kelp, baseline_m: 0.11}
+      - {type: rice_ball_kelp, baseline_m: 0.12}
     # An upright rice ball spans 36 mm along its column (its thickness) and ~0.004 m^2 from
     # above (36 x 110 mm); lying on a face it spans 85-113 mm and ~0.008 m^2.
     max_width_m: 0.055

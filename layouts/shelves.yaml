@@ -8,6 +8,9 @@ layouts:
     scene: store_stock
     shelf: shelf
     rows:
-      - {tier: 1, type: rice_ball, count: 9, reference_m: [-0.16, -0.162], spacing_m: 0.04, along: y, yaw_deg: 0}
-      - {tier: 1, type: rice_ball_tuna, count: 9, reference_m: [0, -0.162], spacing_m: 0.04, along: y, yaw_deg: 0}
-      - {tier: 1, type: rice_ball_kelp, count: 9, reference_m: [0.16, -0.162], spacing_m: 0.04, along: y, yaw_deg: 0}
+      - {tier: 1, type: rice_ball, count: 4, reference_m: [-0.3, -0.162], spacing_m: 0.055, along: y, yaw_deg: 0}
+      - {tier: 1, type: rice_ball, count: 4, reference_m: [-0.18, -0.162], spacing_m: 0.055, along: y, yaw_deg: 0}
+      - {tier: 1, type: rice_ball_tuna, count: 4, reference_m: [-0.06, -0.162], spacing_m: 0.055, along: y, yaw_deg: 0}
+      - {tier: 1, type: rice_ball_tuna, count: 4, reference_m: [0.06, -0.162], spacing_m: 0.055, along: y, yaw_deg: 0}
+      - {tier: 1, type: rice_ball_kelp, count: 4, reference_m: [0.18, -0.162], spacing_m: 0.055, along: y, yaw_deg: 0}
+      - {tier: 1, type: rice_ball_kelp, count: 4, reference_m: [0.3, -0.162], spacing_m: 0.055, along: y, yaw_deg: 0}

@@ -1,7 +1,7 @@
 # Convenience store, stock task (store paper, FCSC 2025): a container of 27 rice balls, three
 # types of nine, on a side table under an RGB-D camera, and an empty three-tier display shelf
-# facing the robot to stock them onto. As the stock task sets them, the rice balls stand in
-# three columns along the container's length, each column one type, each ball upright with its
+# facing the robot to stock them onto (its boards slide out). As the stock task sets them, the
+# rice balls stand in three columns along the container's length, each column one type, each ball upright with its
 # label (-y, its marker face) towards the container's +x end. Each seed moves every ball by up
 # to 3 mm and turns it by up to 3 deg (jitter). The robot and its sensors are store.yaml's.
 name: store_stock
@@ -79,6 +79,14 @@ furniture:
     size_m: [0.9, 0.4, 1.25]
     tiers_m: [0.40, 0.75, 1.10]
     color: [0.85, 0.85, 0.88]
+    # Its boards slide out by their handles, as store.yaml's, and further (35 of their 40 cm):
+    # the hand places top-down only where the board above does not overhang it.
+    sliding:
+      slide_m: 0.35
+      friction: 0.3
+      damping_n_s_m: 20
+      board_mass_kg: 2.0
+      handle: {width_m: 0.20, standoff_m: 0.035, bar_m: 0.012}
   - kind: table
     name: side_table
     pose: {x_m: 0.25, y_m: 0.85, yaw_deg: 0}
@@ -87,39 +95,39 @@ furniture:
   - kind: container
     name: container
     support: side_table
-    size_m: [0.5, 0.36, 0.10]
+    size_m: [0.6, 0.4, 0.10]
     wall_m: 0.01
     color: [0.20, 0.45, 0.30]
 # Delivered this morning: every ball expires the next evening (the store's clock below).
 clock: 2026-12-18T09:00
-# Columns at y = -0.11 (salmon), 0 (tuna), 0.11 (kelp) of the container's frame; nine balls a
-# column, 50 mm apart along x (triangular packs, 36 mm thick at their label band, 96 mm wide
-# across the column).
+# Columns at y = -0.12 (salmon), 0 (tuna), 0.12 (kelp) of the container's frame (a 600 x 400
+# mm crate); nine balls a column, 55 mm apart along x (triangular packs, 36 mm thick at their
+# label band, 113 mm wide across the column): the 19 mm between two take a gripper's finger.
 objects:
-  - {type: rice_ball, support: container, pose: {x_m: -0.20, y_m: -0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: -0.15, y_m: -0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: -0.10, y_m: -0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: -0.05, y_m: -0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: 0.00, y_m: -0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: 0.05, y_m: -0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: 0.10, y_m: -0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: 0.15, y_m: -0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: 0.20, y_m: -0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.20, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.15, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.10, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.05, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.00, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.05, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.10, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.15, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.20, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.20, y_m: 0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.15, y_m: 0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.10, y_m: 0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.05, y_m: 0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.00, y_m: 0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.05, y_m: 0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.10, y_m: 0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.15, y_m: 0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.20, y_m: 0.11, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: -0.220, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: -0.165, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: -0.110, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: -0.055, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.000, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.055, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.110, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.165, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.220, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.220, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.165, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.110, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.055, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.000, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.055, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.110, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.165, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.220, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.220, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.165, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.110, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.055, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.000, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.055, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.110, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.165, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.220, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}

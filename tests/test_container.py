@@ -285,7 +285,7 @@ def test_the_shipped_layout_is_the_stock_scenes_columns() -> None:
     spec = load_scene("store_stock")
     layout = container_layout(spec)
     assert layout.container.centre_xy_m == pytest.approx((0.25, 0.85))
-    assert layout.container.inner_size_m == pytest.approx((0.48, 0.34))
+    assert layout.container.inner_size_m == pytest.approx((0.58, 0.38))
     placed = {}
     for o in spec.objects:
         if o.support == "container":

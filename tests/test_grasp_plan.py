@@ -61,33 +61,54 @@ LIMITS = GraspLimits(max_opening_m=0.085)
 
 
 def test_three_wider_than_the_opening_become_two_then_the_rest_one() -> None:
-    # 40 mm pitch: two are 76 mm (84 with the margin), three 116 mm.
-    reply = _reply(_column("salmon", [-0.2, -0.16, -0.12, -0.08]))
+    # Two 40 mm apart are 76 mm (84 with the fingers' margins), these three 136 mm; the third
+    # stands 60 mm on, so the far finger has 24 mm between the pair and it.
+    reply = _reply(_column("salmon", [-0.2, -0.16, -0.10]))
     plan = plan_grasp(reply, "salmon", 3, LIMITS)
     assert isinstance(plan, GraspPlan) and plan.n == 2 and plan.items == (1, 2)
-    assert plan.centroid_m[0] == pytest.approx(-0.18)  # eq. 1
+    assert plan.end == "-x" and plan.centroid_m[0] == pytest.approx(-0.18)  # eq. 1
     assert plan.width_m == pytest.approx(0.076) and plan.opening_m == pytest.approx(0.084)
-    assert "116 mm wide" in plan.dropped[0]
+    assert plan.tcp_offset_m == pytest.approx(0.0)  # room on both sides: centred
+    assert "136 mm wide" in plan.dropped[0]
     one = plan_grasp(_reply(_column("salmon", [-0.12, -0.08])), "salmon", 1, LIMITS)
-    assert isinstance(one, GraspPlan) and one.n == 1 and not one.dropped
+    # 4 mm between them: one finger fits at neither end's inner side...
+    assert isinstance(one, PlanFailure) and "4 mm after it" in one.reason
+    both = plan_grasp(_reply(_column("salmon", [-0.12, -0.08])), "salmon", 2, LIMITS)
+    assert isinstance(both, GraspPlan) and both.n == 2  # ...but both together fit
 
 
 def test_the_scene_pitch_allows_only_one_at_a_time() -> None:
-    # store_stock's 50 mm pitch: two are 86 mm from edge to edge, past the 85 mm stroke.
-    plan = plan_grasp(_reply(_column("tuna", [-0.2, -0.15, -0.10])), "tuna", 3, LIMITS)
-    assert isinstance(plan, GraspPlan) and plan.n == 1 and len(plan.dropped) == 2
+    # store_stock's 55 mm pitch: two are 91 mm from edge to edge, past the 85 mm stroke; one
+    # has 19 mm to the next for the far finger (12 mm and 2 mm either side).
+    plan = plan_grasp(_reply(_column("tuna", [-0.22, -0.165, -0.11])), "tuna", 3, LIMITS)
+    assert isinstance(plan, GraspPlan) and plan.n == 1 and len(plan.dropped) == 3
+    assert plan.end == "-x" and plan.tcp_offset_m == pytest.approx(0.0)
+    assert plan.opening_m == pytest.approx(0.036 + 0.008)
+    # 50 mm apart (14 mm gaps) the far finger fits at neither inner side; with 17 mm to
+    # the next the fingers shift 1.5 mm towards the open end.
+    tight = plan_grasp(_reply(_column("tuna", [-0.2, -0.15, -0.10])), "tuna", 1, LIMITS)
+    assert isinstance(tight, PlanFailure) and "14 mm after it" in tight.reason
+    shifted = plan_grasp(_reply(_column("tuna", [-0.2, -0.147])), "tuna", 1, LIMITS)
+    assert isinstance(shifted, GraspPlan) and shifted.tcp_offset_m == pytest.approx(-0.0005)
 
 
-def test_fewer_items_than_wanted_and_the_far_fingers_gap() -> None:
-    plan = plan_grasp(_reply(_column("kelp", [0.1])), "kelp", 3, LIMITS)
-    assert isinstance(plan, GraspPlan) and plan.n == 1
-    tight = GraspLimits(max_opening_m=0.085, min_gap_m=0.014)
-    # 4 mm behind the first item: the far finger does not fit; the last item has open room.
-    assert isinstance(
-        plan_grasp(_reply(_column("kelp", [0.0, 0.04])), "kelp", 1, tight), PlanFailure
-    )
-    last = plan_grasp(_reply(_column("kelp", [0.0])), "kelp", 1, tight)
-    assert isinstance(last, GraspPlan)
+def test_a_finger_between_items_or_against_the_wall() -> None:
+    walled = GraspLimits(max_opening_m=0.085, walls_m=(-0.24, 0.24))
+    # The first item 10 mm from the -x wall and 9 mm from the next: neither end of a
+    # two-item column takes one alone; the +x end's item has 28 mm to its wall.
+    reply = _reply(_column("kelp", [-0.212, -0.167]))
+    plan = plan_grasp(reply, "kelp", 1, walled)
+    assert isinstance(plan, PlanFailure)
+    assert "10 mm before it" in plan.reason and "9 mm before it" in plan.reason
+    free = _reply(_column("kelp", [-0.1, -0.045, 0.2]))
+    got = plan_grasp(free, "kelp", 1, walled)
+    assert isinstance(got, GraspPlan) and got.items == (1,) and got.end == "-x"
+    # Squeezed between its neighbours, the fingers keep their clearance on both sides.
+    mid = plan_grasp(_reply(_column("kelp", [0.0])), "kelp", 1, walled)
+    assert isinstance(mid, GraspPlan) and mid.tcp_offset_m == pytest.approx(0.0)
+    assert mid.opening_m == pytest.approx(0.044)
+    with pytest.raises(ValueError, match="walls_m"):
+        GraspLimits(max_opening_m=0.085, walls_m=(0.2, -0.2))
 
 
 def test_unreachable_and_missing_types_fail_with_the_reason() -> None:
@@ -114,3 +135,12 @@ def test_a_transport_is_retried_on_fresh_detections_then_given_up() -> None:
         lambda: empty, "salmon", 1, LIMITS, attempts=5, timeout_s=1.0, clock=lambda: next(t)
     )
     assert slow.attempts == 1 and "over 1 s" in slow.gave_up
+
+
+def test_a_grasp_that_failed_is_not_tried_there_again() -> None:
+    reply = _reply(_column("kelp", [-0.2, -0.1, 0.0]))
+    first = plan_grasp(reply, "kelp", 1, LIMITS)
+    assert isinstance(first, GraspPlan) and first.items == (1,)
+    again = plan_grasp(reply, "kelp", 1, LIMITS, avoid=(np.array([-0.201, 0.0]),))
+    assert isinstance(again, GraspPlan) and again.items == (3,) and again.end == "+x"
+    assert "failed there before" in again.dropped[-1]

@@ -48,12 +48,12 @@ def _run(path: Path, *args: str):
     return runner.invoke(app, ["layout", "--file", str(path), *args])
 
 
-def test_the_default_layout_holds_27_rice_balls(scene) -> None:
+def test_the_default_layout_holds_24_rice_balls(scene) -> None:
     lay = load_layouts(LAYOUTS_PATH)["store_stock"]
     slots = display_positions(lay, scene)
-    assert len(slots) == 27
+    assert len(slots) == 24
     assert {s.type for s in slots} == {"rice_ball", "rice_ball_tuna", "rice_ball_kelp"}
-    assert all(sum(s.type == t for s in slots) == 9 for t in {s.type for s in slots})
+    assert all(sum(s.type == t for s in slots) == 8 for t in {s.type for s in slots})
 
 
 def test_positions_step_from_the_reference_point(scene) -> None:
@@ -87,10 +87,10 @@ def _write_row(path: Path, old: str, new: str) -> None:
 
 BAD_FILES = {
     # rice balls are 36 mm thick: 30 mm apart they overlap
-    "overlap in a row": ("spacing_m: 0.04", "spacing_m: 0.03", "rows[0].spacing_m", "overlaps"),
-    "off the board": ("count: 9", "count: 12", "rows[0].count", "off the board"),
-    "reference off": ("[-0.16, -0.162]", "[-0.46, -0.162]", "rows[0].reference_m", "off the"),
-    "rows overlap": ("[0, -0.162]", "[-0.12, -0.162]", "rows[1].reference_m", "row 0's item"),
+    "overlap in a row": ("spacing_m: 0.055", "spacing_m: 0.03", "rows[0].spacing_m", "overlaps"),
+    "off the board": ("count: 4", "count: 12", "rows[0].count", "off the board"),
+    "reference off": ("[-0.3, -0.162]", "[-0.46, -0.162]", "rows[0].reference_m", "off the"),
+    "rows overlap": ("[-0.18, -0.162]", "[-0.24, -0.162]", "rows[1].reference_m", "row 0's item"),
     "no such tier": ("tier: 1", "tier: 3", "rows[0].tier", "tiers 0 to 2"),
     "no such product": ("type: rice_ball,", "type: onigiri,", "rows[0].type", "onigiri"),
     "unknown field": ("yaw_deg: 0}", "yaw_deg: 0, colour: red}", "rows[0].colour", "unknown"),
@@ -112,7 +112,7 @@ def test_a_bad_layout_is_refused_with_file_line_and_field(layouts_file: Path, ca
 
 def test_validate_says_ok() -> None:
     result = runner.invoke(app, ["layout", "validate", str(LAYOUTS_PATH)])
-    assert result.exit_code == 0 and "ok, 1 layouts, 27 items" in result.output
+    assert result.exit_code == 0 and "ok, 1 layouts, 24 items" in result.output
 
 
 ROW = "tier=0,type=rice_ball_tuna,count=4,x=-0.3,y=-0.1,spacing=0.1,along=x"

@@ -127,7 +127,7 @@ def test_the_container_holds_27_rice_balls_in_three_columns() -> None:
         assert _tilt_deg(entity) < 3.0, placed.name  # standing
         assert entity.pose.p[2] > container.top_z_m + 0.04, placed.name  # none fallen
         columns.setdefault(spec_y, set()).add(placed.type)
-    assert sorted(columns) == [-0.11, 0.0, 0.11]
+    assert sorted(columns) == [-0.12, 0.0, 0.12]
     assert all(len(types) == 1 for types in columns.values())  # one type a column
 
 

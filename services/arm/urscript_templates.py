@@ -67,6 +67,50 @@ end
 """
 
 
+# Gripper, top down (the stock task): take items from the container and lift them clear; the
+# approach and the lift straight up the arm base's z (pose_add), the hand's turn kept.
+STOCK_PICK = """\
+# Take items top-down with the gripper and lift them clear.
+# grasp: the TCP closed on them; above_m: the approach and lift (m), straight up;
+# open_m: the fingers' opening over them (m); waypoint: a joint vector clear of everything.
+def stock_pick():
+  grasp = {grasp}
+  above = pose_add(grasp, p[0, 0, {above_m}, 0, 0, 0])
+  rq_move({open_m})
+  movej(above, a=1.2, v=1.0)
+  movel(grasp, a=0.5, v=0.1)
+  rq_close()
+  movel(above, a=0.5, v=0.25)
+  movej({waypoint}, a=1.2, v=1.0)
+end
+"""
+
+# Gripper, top down: set the held items down at their display position and let go by a few
+# mm (release_m: the fingers' opening then), back up and out to the waypoint.
+STOCK_PLACE = """\
+# Set held items down top-down and let go.
+# place: the TCP as they stand on their slots; above_m: the approach and retreat (m),
+# straight up; release_m: the fingers' opening to let go (m); waypoint: a joint vector.
+def stock_place():
+  place = {place}
+  above = pose_add(place, p[0, 0, {above_m}, 0, 0, 0])
+  movej(above, a=1.2, v=1.0)
+  movel(place, a=0.5, v=0.1)
+  rq_move({release_m})
+  movel(above, a=0.5, v=0.25)
+  movej({waypoint}, a=1.2, v=1.0)
+end
+"""
+
+
+# To a joint vector (the waypoint every transport passes).
+TO_WAYPOINT = """\
+def to_waypoint():
+  movej({waypoint}, a=1.2, v=1.0)
+end
+"""
+
+
 def placeholders(template: str) -> list[str]:
     """The holes' names in order of first appearance."""
     return list(dict.fromkeys(_HOLE.findall(template)))

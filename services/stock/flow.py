@@ -1,0 +1,428 @@
+"""The stock task's flow (store paper Fig. 2): rice balls from the container onto the shelf by
+the layout, up to three of a type at a time, over bus calls only.
+
+Before the transports the robot drives to its work pose (where the arm reaches both the
+container and the shelf's pulled-out board: the calibration's base pose) and pulls out the
+boards the layout uses. A request "n of type T" is then one trial: transports until n are
+displayed or one fails. Per transport: DETECT + PLAN (the container camera's detection
+through the calibrated camera pose, the greedy grasp plan 3 -> 2 -> 1, retried on fresh
+detections K times) -> GRASP (a URScript program from the pick template: over the group,
+down, close, up, to the waypoint; the fingers must hold something) -> DISPLAY (the place
+template: over the slots, down, let go by a few mm, up, to the waypoint). At the end the boards
+are pushed back. Each step is timed by the shared runner and is an event.
+
+Slots are filled row by row of the type, each row from the back towards the front, a group of
+n in n consecutive free slots of one row.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from services.arm.messages import ScriptReply, ScriptRequest
+from services.arm.service import make_solver
+from services.bus import keys
+from services.bus.codec import NDArray
+from services.calibration.file import CalibrationFile
+from services.calibration.target import top_down_tcp
+from services.perception.container_layout import ContainerLayout
+from services.perception.messages import ContainerReply, ContainerRequest
+from services.skills.board import pull_board, push_board
+from services.skills.client import RobotClient
+from services.stock import transport as tp
+from services.stock.display import Slot
+from services.stock.grasp_plan import GraspPlan, plan_transport
+from services.task.errors import StepFailed
+from services.task.runner import ItemOutcome, StepRunner, TaskEvent
+from services.world.shelf import handle_in_world, slide_out_direction
+from services.world.spec import Furniture
+
+
+@dataclass(kw_only=True)
+class StockConfig:
+    camera: str = "container_top"
+    area: str = "container"  # the calibration's area for the container
+    pull_m: float = 0.35  # how far a board is pulled out to display on it
+    plan_attempts: int = 3  # K: plans of one transport before it is given up
+    plan_timeout_s: float = 60.0
+    step_timeout_s: float = 300.0
+    # A request (n of a type) gives up after this many failed transports: 1 for the paper's
+    # trials (a failed grasp fails its trial); more to stock a whole layout.
+    failures_per_request: int = 1
+    transport: tp.TransportConfig = field(default_factory=tp.TransportConfig)
+
+
+@dataclass(kw_only=True)
+class StockSite:
+    """What the flow knows of the store (the map and the calibration, no simulator)."""
+
+    # Base poses (x, y, yaw rad): where the arm takes from the container, where it displays
+    # on each row of the pulled-out boards, and where it pulls and pushes them (farther back:
+    # the handle comes 0.35 m towards the robot).
+    container_pose: tuple[float, float, float]
+    display_poses: dict[int, tuple[float, float, float]]  # by the layout's row
+    shelf_pose: tuple[float, float, float]
+    shelf: Furniture
+    container: ContainerLayout
+    container_name: str  # the scene's furniture it is
+    calibration: CalibrationFile
+    slots: list[Slot]  # the layout's, with the boards pulled out by StockConfig.pull_m
+
+
+@dataclass(kw_only=True)
+class TransportOutcome(ItemOutcome):
+    request: int = 0  # the trial (request) it is part of
+    type: str = ""
+    want: int = 0  # how many the trial still wanted
+    n: int = 0  # how many were grasped together
+    items: list[int] = field(default_factory=list)  # the detection's indices
+    slots: list[tuple[int, int]] = field(default_factory=list)  # (row, index)
+    displayed: bool = False  # the robot's view: placed and let go
+    dropped: list[str] = field(default_factory=list)  # why larger grasps were not taken
+    plan_attempts: int = 0
+    corrected_mm: float = 0.0
+    clamped: bool = False
+    arm_sim_s: float = 0.0  # from the arm's first move to the placement
+    arm_at_s: float = 0.0  # sim time of the arm's first move
+    placed_at_s: float = 0.0  # and of the placement done
+
+
+@dataclass(frozen=True, kw_only=True)
+class Request:
+    type: str
+    n: int
+
+
+# The base's centre this far before the shelf's centre to work its boards (from 0.95 m, a
+# 0.35 m pull brought the handle so near the arm's base that IK found no path).
+SHELF_STANDOFF_M = 1.1
+# To display on a row, the base stands beside the shelf's front, its side to the shelf and
+# facing along it (shelf frame: DISPLAY_BACK_M before its centre, DISPLAY_ALONG_M from the
+# row's line towards the shelf's -x): the arm reaches the row's slots out to its right
+# between 0.3 and 0.55 m. From one place for all rows the far rows were 0.6-0.7 m off and
+# placements stopped short; facing the shelf from 0.75 m, the elbow rose into the board above.
+DISPLAY_BACK_M = 0.70
+DISPLAY_ALONG_M = 0.10
+# The base before the container's long side, facing it: from here the arm reaches its far
+# corner at 0.78 m (a grasp there stopped short 20 mm above the balls, three times; the
+# planner then takes from the column's other end). Nearer, turning in, the chassis stuck on a
+# leg of the side table.
+CONTAINER_STANDOFF_M = 0.63
+
+
+def shelf_pose(
+    shelf: Furniture, standoff_m: float = SHELF_STANDOFF_M
+) -> tuple[float, float, float]:
+    """Where the base stands before the shelf's middle, facing it."""
+    out = slide_out_direction(shelf)
+    x, y = shelf.pose.x_m + standoff_m * out[0], shelf.pose.y_m + standoff_m * out[1]
+    return (float(x), float(y), float(math.atan2(-out[1], -out[0])))
+
+
+def display_pose(shelf: Furniture, row_x_m: float) -> tuple[float, float, float]:
+    """Where the base stands to display on a row whose items' centre line is at ``row_x_m``
+    (the board's and the shelf's x), facing along the shelf's -x."""
+    from services.stock.display import shelf_to_world
+
+    x, y = shelf_to_world(shelf, row_x_m - DISPLAY_ALONG_M, -DISPLAY_BACK_M)
+    return (float(x), float(y), float(math.radians(shelf.pose.yaw_deg) + math.pi))
+
+
+def container_pose(
+    container: ContainerLayout, standoff_m: float = CONTAINER_STANDOFF_M
+) -> tuple[float, float, float]:
+    """Where the base stands before the container's long side (its -y), facing it."""
+    g = container.container
+    x, y = g.to_world(np.array([0.0, -standoff_m]))
+    return (float(x), float(y), float(math.radians(g.yaw_deg) + math.pi / 2))
+
+
+class StockRun:
+    def __init__(
+        self,
+        robot: RobotClient,
+        site: StockSite,
+        requests: list[Request],
+        config: StockConfig | None = None,
+        *,
+        emit: Callable[[TaskEvent], None] = lambda e: None,
+        images: Callable[[str, np.ndarray], None] = lambda name, img: None,
+        after_transport: Callable[[TransportOutcome], None] = lambda o: None,
+    ) -> None:
+        self.robot, self.site, self.requests = robot, site, requests
+        self.config = config or StockConfig()
+        self.images, self.after = images, after_transport
+        self.steps = StepRunner(robot=robot, step_timeout_s=self.config.step_timeout_s, emit=emit)
+        self.model = robot.model
+        self.frame = tp.ArmFrame(self.model)
+        self.solver = make_solver(self.model, None)  # type: ignore[arg-type]
+        self.limits = tp.grasp_limits(site.container, self.model)
+        self.filled: set[tuple[int, int]] = set()
+        self.pulled: dict[int, float] = {}  # how far each board was pulled out (the hand's)
+        self.failed_at: list[np.ndarray] = []  # where grasps failed (world x, y)
+        self.waypoint: list[float] = []
+
+    # --- setup and finish -------------------------------------------------------------------
+    def _tiers(self) -> list[int]:
+        return sorted({s.tier for s in self.site.slots})
+
+    def prepare(self) -> None:
+        """Before the shelf, pull out the boards the layout uses; then to the work pose."""
+        self.robot.drive(*self.site.shelf_pose)
+        out = slide_out_direction(self.site.shelf)
+        for tier in self._tiers():
+            got = pull_board(
+                self.robot, handle_in_world(self.site.shelf, tier), out, self.config.pull_m
+            )
+            if not got.ok:
+                raise StepFailed(f"pulling tier {tier}'s board out: {got.reason}")
+            self.pulled[tier] = got.moved_m
+        self._stow()  # (driving with the hand at the handle pushed the board back in)
+        self.robot.drive(*self.site.container_pose)
+        self.waypoint = self._waypoint()
+        self._script(tp.render_waypoint(self.waypoint), "to the waypoint")
+
+    def finish(self) -> None:
+        """Back before the shelf, push the boards in."""
+        self._stow()
+        self.robot.drive(*self.site.shelf_pose)
+        out = slide_out_direction(self.site.shelf)
+        for tier in self._tiers():
+            pulled = self.pulled.get(tier, self.config.pull_m)
+            got = push_board(
+                self.robot, handle_in_world(self.site.shelf, tier, pulled), out, pulled
+            )
+            if not got.ok:
+                raise StepFailed(f"pushing tier {tier}'s board back: {got.reason}")
+
+    def _stow(self) -> None:
+        """The arm folded over the body (to drive)."""
+        self.robot.set_joints({n: self.model.stow_pose[n] for n in self.model.arm_joints}, 3.0)
+
+    def _waypoint(self) -> list[float]:
+        """The carry pose's joints: the hand pointing down at ``waypoint_m`` of the base."""
+        q = self.robot.joints()
+        x, y, yaw = self.robot.base_pose()
+        fwd, left, up = self.config.transport.waypoint_m
+        c, s = math.cos(yaw), math.sin(yaw)
+        tcp = np.eye(4)
+        tcp[:3, :3] = top_down_tcp(yaw)
+        tcp[:3, 3] = [x + fwd * c - left * s, y + fwd * s + left * c, up]
+        got = self.solver.solve(tcp, q)
+        if not got.ok:
+            raise StepFailed(f"the waypoint {self.config.transport.waypoint_m}: {got.reason}")
+        return [got.q[n] for n in self.model.arm_joints]
+
+    def _reachable(self, tcp: np.ndarray) -> bool:
+        return self.solver.solve(tcp, self.robot.joints()).ok
+
+    # --- the run ----------------------------------------------------------------------------
+    def run(self) -> list[TransportOutcome]:
+        self.robot.fresh_state()
+        setup = ItemOutcome(index=-1)
+        self.steps.timed(setup, "prepare", self.prepare)
+        outcomes: list[TransportOutcome] = []
+        index = 0
+        for r, req in enumerate(self.requests):
+            left, failures = req.n, 0
+            while left > 0 and failures < self.config.failures_per_request:
+                o = TransportOutcome(index=index, request=r, type=req.type, want=left)
+                index += 1
+                t0 = self.robot.sim_time_s()
+                try:
+                    self._transport(o)
+                except StepFailed as exc:
+                    o.skipped_reason = exc.reason
+                    self._recover()
+                o.sim_s = self.robot.sim_time_s() - t0
+                outcomes.append(o)
+                self.after(o)
+                if self.robot.abort_check():
+                    return outcomes
+                if o.displayed:
+                    left -= o.n
+                else:
+                    failures += 1
+        self.steps.timed(setup, "finish", self.finish)
+        return outcomes
+
+    def _recover(self) -> None:
+        """After a failed transport: open the hand and go back up to the waypoint."""
+        if self.robot.abort_check():
+            return
+        try:
+            self.robot.gripper(self.model.gripper.max_opening_m)
+            q = self.robot.joints()
+            tcp, _ = self.solver.chain.fk(q)
+            up = tcp.copy()
+            up[2, 3] += 0.1
+            self.robot.move_tcp(up, duration_s=1.5)
+            self._script(tp.render_waypoint(self.waypoint), "to the waypoint")
+            self.robot.drive(*self.site.container_pose)
+        except StepFailed:
+            pass
+
+    def _free_slots(self, type_: str, n: int) -> list[Slot] | None:
+        """n consecutive free slots of one row of the type, the deepest first."""
+        rows: dict[int, list[Slot]] = {}
+        for s in self.site.slots:
+            if s.type == type_:
+                rows.setdefault(s.row, []).append(s)
+        for row in sorted(rows):
+            free = [
+                s
+                for s in sorted(rows[row], key=lambda s: -s.index)
+                if (s.row, s.index) not in self.filled
+            ]
+            if len(free) >= n:
+                return sorted(free[:n], key=lambda s: s.index)
+        return None
+
+    def detect(self) -> ContainerReply:
+        req = ContainerRequest(
+            layout=self.site.container,
+            camera=self.config.camera,
+            camera_to_world=NDArray.of(self.site.calibration.camera_to_world.matrix),
+        )
+        return self.robot.container(req)
+
+    def _transport(self, o: TransportOutcome) -> None:
+        cfg = self.config
+        space = max(
+            (len(v) for v in [self._free_slots(o.type, k) or [] for k in (1, 2, 3)]), default=0
+        )
+        if not space:
+            raise StepFailed(f"no free slot for {o.type} on the shelf")
+        want = min(o.want, 3, space)
+        replies: list[ContainerReply] = []
+
+        def detect() -> ContainerReply:
+            replies.append(self.detect())
+            return replies[-1]
+
+        def plan() -> tuple[GraspPlan, tp.Grasp]:
+            got = plan_transport(
+                detect,
+                o.type,
+                want,
+                self.limits,
+                attempts=cfg.plan_attempts,
+                timeout_s=cfg.plan_timeout_s,
+                avoid=tuple(self.failed_at),
+            )
+            o.plan_attempts = got.attempts
+            if got.plan is None:
+                raise StepFailed(f"planning gave up: {got.gave_up}")
+            reply = replies[-1]
+            tallest = max((it.height_m for c in reply.columns for it in c.items), default=0.0)
+            grasp = tp.grasp_pose(
+                got.plan,
+                self.site.container,
+                reply.floor_height_m,
+                tallest,
+                self.site.calibration,
+                cfg.transport,
+                cfg.area,
+            )
+            if not self._reachable(grasp.tcp):
+                raise StepFailed("the grasp is out of the arm's reach")
+            return got.plan, grasp
+
+        plan_, grasp = self.steps.timed(o, "plan", plan)
+        o.n, o.items, o.dropped = plan_.n, list(plan_.items), list(plan_.dropped)
+        o.corrected_mm, o.clamped = grasp.corrected_m * 1000, grasp.clamped
+        slots = self._free_slots(o.type, plan_.n)
+        if slots is None:
+            raise StepFailed(f"no {plan_.n} free slots in a row for {o.type}")
+        self.images(f"container_{o.index}", container_picture(replies[-1], plan_))
+        t_arm = self.robot.sim_time_s()
+
+        def grasp_step() -> None:
+            q = self.robot.joints()
+            text = tp.pick_program(
+                self.frame.to_base(grasp.tcp, q), grasp.opening_m, self.waypoint, cfg.transport
+            )
+            self._script(text, "the pick")
+            if not self.robot.holding():
+                raise StepFailed("the fingers hold nothing after the pick")
+
+        try:
+            self.steps.timed(o, "grasp", grasp_step)
+        except StepFailed:
+            self.failed_at.append(np.asarray(plan_.centroid_m[:2]))
+            raise
+        self.steps.timed(o, "carry", self.robot.drive, *self.site.display_poses[slots[0].row])
+
+        def display_step() -> None:
+            q = self.robot.joints()
+            tcp = tp.place_pose(slots, grasp.drop_m, cfg.transport)
+            release = min(self.model.gripper.max_opening_m, plan_.width_m + cfg.transport.release_m)
+            self._script(
+                tp.place_program(self.frame.to_base(tcp, q), release, self.waypoint, cfg.transport),
+                "the placing",
+            )
+
+        self.steps.timed(o, "display", display_step)
+        o.slots = [(s.row, s.index) for s in slots]
+        self.filled.update(o.slots)
+        o.displayed = True
+        o.arm_at_s, o.placed_at_s = t_arm, self.robot.sim_time_s()
+        o.arm_sim_s = o.placed_at_s - t_arm
+        self.steps.timed(o, "return", self.robot.drive, *self.site.container_pose)
+
+    def _script(self, text: str, what: str) -> ScriptReply:
+        reply = self.robot.call(
+            "arm",
+            keys.arm_skill("script", self.robot.robot),
+            ScriptRequest(text=text, filename="stock.script"),
+            ScriptReply,
+            240.0,
+        )
+        if not reply.ok:
+            raise StepFailed(f"{what}: {reply.error}")
+        return reply
+
+
+def container_picture(reply: ContainerReply, plan: GraspPlan) -> np.ndarray:
+    """The detection's regions: the planned group red, the rest of the type orange, other
+    items grey."""
+    labels = reply.labels.numpy()
+    img = np.full((*labels.shape, 3), 255, np.uint8)
+    img[labels > 0] = (170, 170, 170)
+    for col in reply.columns:
+        for it in col.items:
+            if col.type == plan.type:
+                img[labels == it.index] = (240, 160, 60)
+    for i in plan.items:
+        img[labels == i] = (220, 40, 40)
+    return img
+
+
+def stock_site(
+    scene, layout, container: ContainerLayout, calibration: CalibrationFile, pull_m: float
+) -> StockSite:
+    """The flow's map: the scene file's shelf, the container layout, the calibration, the
+    base poses before them and the layout's slots with the boards out by ``pull_m``."""
+    from services.perception.container_layout import load_containers
+    from services.stock.display import display_positions
+    from services.stock.layout import shelf_furniture
+
+    shelf = shelf_furniture(scene, layout.shelf)
+    slots = display_positions(layout, scene, slide_m=pull_m)
+    return StockSite(
+        container_pose=container_pose(container),
+        display_poses={
+            i: display_pose(shelf, float(np.mean([s.board_xyz_m[0] for s in slots if s.row == i])))
+            for i in range(len(layout.rows))
+        },
+        shelf_pose=shelf_pose(shelf),
+        shelf=shelf,
+        container=container,
+        container_name=load_containers()[scene.name].furniture,
+        calibration=calibration,
+        slots=slots,
+    )

@@ -1,0 +1,54 @@
+"""The stock task end to end on the bus, in physics: the robot pulls the board out, takes one
+rice ball from the container by the detection and the calibration, displays it on its slot of
+the layout, pushes the board back in; the evaluator (ground truth) finds it on its slot,
+upright, nothing fallen. Then the CLI's refusals."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from cli.main import app
+from cli.stock import run_stock
+from services.stock.flow import Request
+from services.stock.report import by_n
+
+runner = CliRunner()
+
+
+@pytest.mark.slow
+def test_one_rice_ball_is_stocked_onto_its_slot(tmp_path) -> None:
+    record = run_stock(
+        scene="store_stock",
+        layout="store_stock",
+        seed=0,
+        trials=1,
+        requests=[Request(type="rice_ball", n=1)],
+        out=tmp_path / "run",
+        realtime_factor=0.0,
+        quiet=True,
+    )
+    (trial,) = record.trials
+    assert not trial.stopped, trial.stopped
+    (o,) = trial.outcomes
+    assert o.displayed and o.n == 1, o.skipped_reason
+    # on its slot (within 10 mm, upright) with the board pushed back in, nothing fallen
+    assert trial.successes == 1 and len(trial.scores) == 1, trial.scores
+    assert trial.fell == []
+    assert by_n(record.trials) == {1: (1, 1)}
+    assert 5.0 < o.arm_sim_s < 40.0  # the arm's first move to the placement (paper: ~20 s)
+    events = [json.loads(line) for line in (tmp_path / "run" / "events.jsonl").open()]
+    done = {(e["step"], e["phase"]) for e in events}
+    assert {("prepare", "done"), ("grasp", "done"), ("display", "done"), ("finish", "done")} <= done
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["on_slot"] == 1 and summary["grasps_by_n"] == {
+        "1": {"attempts": 1, "successes": 1}
+    }
+    assert (tmp_path / "run" / "t0_shelf.png").exists()
+
+
+def test_an_unknown_layout_is_refused() -> None:
+    result = runner.invoke(app, ["run", "stock", "--layout", "nowhere"])
+    assert result.exit_code == 2 and "no layout 'nowhere'" in result.output

@@ -22,8 +22,8 @@ from rich.console import Console
 from rich.table import Column, Table
 
 from cli.errors import config_errors, refused
-from services.stock.display import display_positions
-from services.stock.layout import (
+from services.world.display import display_positions
+from services.world.shelf_layouts import (
     LAYOUTS_ENV,
     NAME_PATTERN,
     NAME_RULE,

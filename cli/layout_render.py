@@ -18,10 +18,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.patches import Patch, Polygon, Rectangle  # noqa: E402
 
-from services.stock.display import display_positions  # noqa: E402
-from services.stock.layout import ShelfLayout, product_footprint, shelf_furniture  # noqa: E402
 from services.world.catalog import load_catalog  # noqa: E402
+from services.world.display import display_positions  # noqa: E402
 from services.world.shelf import SHELF_SIDE_M, board_half_m  # noqa: E402
+from services.world.shelf_layouts import ShelfLayout, product_footprint, shelf_furniture  # noqa: E402
 from services.world.spec import Scene  # noqa: E402
 
 SIZE_IN = (16.0, 7.5)

@@ -19,33 +19,27 @@ from typing import Annotated
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from cli.errors import config_errors, err_console
 from cli.stack import Stack
-from services.bus import keys
-from services.bus.messages import SimCommand, SimOp, SimStatus, SimTruth, TruthRequest
-from services.bus.rpc import RpcError, call
+from cli.trials import reset, trial_progress, truth
+from services.bus.rpc import RpcError
 from services.calibration.file import calibration_path, load_calibration
-from services.evaluator.stock import fallen, score_slots
+from services.evaluator.stock import fallen, score_slots, shelf_picture
 from services.perception.container_layout import container_layout
 from services.stock.flow import Request, StockConfig, TransportOutcome, stock_site
-from services.stock.layout import load_layouts
-from services.stock.report import PAPER_TABLE_I, StockReport, by_n, shelf_picture, trial_times
+from services.stock.report import PAPER_TABLE_I, StockReport, by_n, trial_times
 from services.stock.service import StockService
 from services.stock.task import TASK
 from services.task.errors import StepFailed
 from services.task.record import RunRecord, TrialResult, seconds
 from services.task.runner import TaskEvent
+from services.world.shelf_layouts import load_layouts
 from services.world.spec import load_scene
 
 console = Console()
 TYPES_IN_TABLE_I = (1, 2, 3)  # a set: per type one trial each of 1, 2 and 3 at once
-
-
-def _truth(session) -> SimTruth:
-    return call(session, keys.SIM_TRUTH, TruthRequest(), SimTruth, timeout_s=60)
 
 
 def layout_requests(layout, per_type: int | None) -> list[Request]:
@@ -63,7 +57,7 @@ def table_requests(layout) -> list[Request]:
     ]
 
 
-def _wait_ready(svc: StockService, session, timeout_s: float = 240.0) -> None:
+def _wait_ready(svc: StockService, timeout_s: float = 240.0) -> None:
     """Until the services are on the bus and the sim publishes joint states (its first
     rendered frames take a while)."""
     svc.wait_for_services(timeout_s)
@@ -103,6 +97,11 @@ def run_stock(
                 f"no layout {layout!r}; layouts: {', '.join(layouts)}", param_hint="--layout"
             )
         lay = layouts[layout]
+        if lay.scene != spec.name:
+            raise typer.BadParameter(
+                f"layout {layout!r} is for scene {lay.scene!r}, not {spec.name!r}",
+                param_hint="--layout",
+            )
         cal = load_calibration(calibration or calibration_path(cfg.camera))
         try:
             site = stock_site(spec, lay, container_layout(spec), cal, cfg.pull_m)
@@ -124,18 +123,12 @@ def run_stock(
         with stack:
             svc = StockService(bus=stack.bus("orchestrator")).start()
             with console.status("starting the services (the first SAPIEN frame takes a while)"):
-                _wait_ready(svc, stack.session)
+                _wait_ready(svc)
             for trial in range(trials):
                 record.trial = trial
                 trial_seed = first_seed + trial
                 if trial:
-                    call(
-                        stack.session,
-                        keys.SIM_CONTROL,
-                        SimCommand(op=SimOp.RESET, seed=trial_seed),
-                        SimStatus,
-                        timeout_s=120,
-                    )
+                    reset(stack.session, trial_seed)
                     svc.robot_client.fresh_state(60.0)
                 result = _trial(
                     svc,
@@ -160,18 +153,9 @@ def run_stock(
 
 def _trial(svc, session, record, site, spec, lay, wanted, cfg, trial, seed, quiet) -> TrialResult:
     t_wall = time.perf_counter()
-    truth0 = _truth(session)
+    truth0 = truth(session)
     total = sum(r.n for r in wanted)
-    progress = Progress(
-        SpinnerColumn(),
-        TextColumn("[bold]trial {task.fields[trial]}[/] seed {task.fields[seed]}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total} rice balls"),
-        TextColumn("{task.description}"),
-        TimeElapsedColumn(),
-        console=console,
-        disable=quiet,
-    )
+    progress = trial_progress(console, "rice balls", quiet)
     stopped = ""
     shown = {"images": 0}
 
@@ -194,7 +178,7 @@ def _trial(svc, session, record, site, spec, lay, wanted, cfg, trial, seed, quie
 
         def after(o: TransportOutcome) -> None:
             try:
-                now = [s.to_dict() for s in score_slots(_truth(session), lay, spec, o.slots)]
+                now = [s.to_dict() for s in score_slots(truth(session), lay, spec, o.slots)]
             except RpcError:
                 now = None
             record.item_done(o, {"slots": now})
@@ -230,7 +214,7 @@ def _trial(svc, session, record, site, spec, lay, wanted, cfg, trial, seed, quie
     scores: dict[str, dict] = {}
     fell: list[str] = []
     try:
-        truth1 = _truth(session)
+        truth1 = truth(session)
         filled = [k for o in outcomes for k in o.slots]
         for s in score_slots(truth1, lay, spec, filled):
             scores[f"{s.row}:{s.index}"] = s.to_dict()

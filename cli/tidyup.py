@@ -17,18 +17,17 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from cli.errors import config_errors, err_console
 from cli.stack import Stack
-from services.bus import keys
+from cli.trials import reset, trial_progress, truth
 from services.bus.config import (
     SecureOption,
     default_secure,
 )
-from services.bus.messages import SimCommand, SimOp, SimStatus, SimTruth, TruthRequest
-from services.bus.rpc import RpcError, call
+from services.bus.messages import SimTruth
+from services.bus.rpc import RpcError
 from services.evaluator.tidyup import fell, score
 from services.security.certs import check_folder
 from services.task.errors import StepFailed
@@ -43,10 +42,6 @@ from services.world.spec import load_catalog, load_scene
 from services.world.trays import load_trays
 
 console = Console()
-
-
-def _truth(session) -> SimTruth:
-    return call(session, keys.SIM_TRUTH, TruthRequest(), SimTruth, timeout_s=60)
 
 
 def _scores(truth: SimTruth, catalog, sizes, skip: set[str]) -> dict[str, dict]:
@@ -135,13 +130,7 @@ def run_tidyup(
                 trial_seed = first_seed + trial
                 if trial:
                     _wait_back(stack, svc)
-                    call(
-                        session,
-                        keys.SIM_CONTROL,
-                        SimCommand(op=SimOp.RESET, seed=trial_seed),
-                        SimStatus,
-                        timeout_s=120,
-                    )
+                    reset(session, trial_seed)
                 result = _trial(
                     svc,
                     session,
@@ -181,20 +170,11 @@ def _trial(
     svc, session, record, site, catalog, sizes, cfg, trial, seed, quiet, hooks
 ) -> TrialResult:
     t_wall = time.perf_counter()
-    truth0 = _truth(session)
+    truth0 = truth(session)
     before = score(truth0, catalog, sizes)
     already = {n for n, s in before.items() if s.on_tray}
     n_total = cfg.max_objects or len(truth0.objects) - len(already)
-    progress = Progress(
-        SpinnerColumn(),
-        TextColumn("[bold]trial {task.fields[trial]}[/] seed {task.fields[seed]}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total} objects"),
-        TextColumn("{task.description}"),
-        TimeElapsedColumn(),
-        console=console,
-        disable=quiet,
-    )
+    progress = trial_progress(console, "objects", quiet)
     stopped = ""
     with progress:
         task = progress.add_task("", total=n_total, trial=trial, seed=seed)
@@ -216,7 +196,7 @@ def _trial(
         def after_object(o) -> None:
             # The evaluator after each object: did this placement knock anything over?
             try:
-                now = score(_truth(session), catalog, sizes)
+                now = score(truth(session), catalog, sizes)
             except RpcError:
                 now = None
             if now is not None:
@@ -251,7 +231,7 @@ def _trial(
         if lost:
             stopped = lost
     try:
-        truth1 = _truth(session)
+        truth1 = truth(session)
         scores = _scores(truth1, catalog, sizes, already)
         sim_s = truth1.sim_time_s - sim0
     except RpcError as exc:

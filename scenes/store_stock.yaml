@@ -90,7 +90,8 @@ furniture:
   - kind: table
     name: side_table
     pose: {x_m: 0.25, y_m: 0.85, yaw_deg: 0}
-    size_m: [0.7, 0.5, 0.40]
+    # room beside the crate for `stowbot calibrate`'s bar (75 mm)
+    size_m: [0.8, 0.6, 0.40]
     color: [0.55, 0.55, 0.58]
   - kind: container
     name: container
@@ -101,33 +102,35 @@ furniture:
 # Delivered this morning: every ball expires the next evening (the store's clock below).
 clock: 2026-12-18T09:00
 # Columns at y = -0.12 (salmon), 0 (tuna), 0.12 (kelp) of the container's frame (a 600 x 400
-# mm crate); nine balls a column, 55 mm apart along x (triangular packs, 36 mm thick at their
-# label band, 113 mm wide across the column): the 19 mm between two take a gripper's finger.
+# mm crate); nine balls a column, 60 mm apart along x (triangular packs, 36 mm thick at their
+# label band, 113 mm wide across the column): the 24 mm between two take a gripper's finger
+# (12 mm) with the calibration's and the detection's few mm to spare; at 55 mm a finger landed
+# on the next ball now and then, and two left 13 mm apart could not be taken.
 objects:
-  - {type: rice_ball, support: container, pose: {x_m: -0.220, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: -0.165, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: -0.110, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: -0.055, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: 0.000, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: 0.055, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: 0.110, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: 0.165, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: 0.220, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.220, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.165, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.110, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.055, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.000, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.055, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.110, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.165, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.220, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.220, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.165, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.110, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.055, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.000, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.055, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.110, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.165, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.220, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: -0.24, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: -0.18, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: -0.12, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: -0.06, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.00, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.06, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.12, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.18, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.24, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.24, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.18, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.12, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.06, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.00, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.06, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.12, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.18, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.24, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.24, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.18, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.12, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.06, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.00, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.06, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.12, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.18, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.24, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}

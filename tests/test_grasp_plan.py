@@ -78,18 +78,19 @@ def test_three_wider_than_the_opening_become_two_then_the_rest_one() -> None:
 
 
 def test_the_scene_pitch_allows_only_one_at_a_time() -> None:
-    # store_stock's 55 mm pitch: two are 91 mm from edge to edge, past the 85 mm stroke; one
-    # has 19 mm to the next for the far finger (12 mm and 2 mm either side).
-    plan = plan_grasp(_reply(_column("tuna", [-0.22, -0.165, -0.11])), "tuna", 3, LIMITS)
+    # store_stock's 60 mm pitch: two are 96 mm from edge to edge, past the 85 mm stroke; one
+    # has 24 mm to the next for the far finger (12 mm and 1.5 mm either side).
+    plan = plan_grasp(_reply(_column("tuna", [-0.24, -0.18, -0.12])), "tuna", 3, LIMITS)
     assert isinstance(plan, GraspPlan) and plan.n == 1 and len(plan.dropped) == 3
+    assert "96 mm wide" in plan.dropped[-1]
     assert plan.end == "-x" and plan.tcp_offset_m == pytest.approx(0.0)
     assert plan.opening_m == pytest.approx(0.036 + 0.008)
     # 50 mm apart (14 mm gaps) the far finger fits at neither inner side; with 17 mm to
-    # the next the fingers shift 1.5 mm towards the open end.
+    # the next the fingers shift 0.25 mm towards the open end.
     tight = plan_grasp(_reply(_column("tuna", [-0.2, -0.15, -0.10])), "tuna", 1, LIMITS)
     assert isinstance(tight, PlanFailure) and "14 mm after it" in tight.reason
     shifted = plan_grasp(_reply(_column("tuna", [-0.2, -0.147])), "tuna", 1, LIMITS)
-    assert isinstance(shifted, GraspPlan) and shifted.tcp_offset_m == pytest.approx(-0.0005)
+    assert isinstance(shifted, GraspPlan) and shifted.tcp_offset_m == pytest.approx(-0.00025)
 
 
 def test_a_finger_between_items_or_against_the_wall() -> None:

@@ -15,8 +15,9 @@ from typer.testing import CliRunner
 
 from cli import layout
 from services.common.yamlio import ConfigError
-from services.stock.display import display_positions
-from services.stock.layout import (
+from services.world.display import display_positions
+from services.world.shelf import SHELF_SIDE_M
+from services.world.shelf_layouts import (
     LAYOUTS_PATH,
     Along,
     Row,
@@ -24,7 +25,6 @@ from services.stock.layout import (
     load_layouts,
     product_footprint,
 )
-from services.world.shelf import SHELF_SIDE_M
 from services.world.spec import load_scene
 
 app = typer.Typer()

@@ -18,12 +18,12 @@ from services.evaluator.stock import fallen, score_slots
 from services.perception.container_layout import container_layout
 from services.robots.ur5e import UR5E
 from services.stock import transport as tp
-from services.stock.display import display_positions
 from services.stock.flow import TransportOutcome, shelf_pose, stock_site
 from services.stock.grasp_plan import GraspPlan
-from services.stock.layout import load_layouts, product_footprint
 from services.stock.report import by_n, grasp_ok, trial_times
 from services.task.record import TrialResult
+from services.world.display import display_positions
+from services.world.shelf_layouts import load_layouts, product_footprint
 from services.world.spec import load_scene
 
 CFG = tp.TransportConfig()

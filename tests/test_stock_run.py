@@ -19,6 +19,7 @@ runner = CliRunner()
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # ~2 min on a quiet machine: the stack, the board out and back
 def test_one_rice_ball_is_stocked_onto_its_slot(tmp_path) -> None:
     record = run_stock(
         scene="store_stock",
@@ -49,6 +50,9 @@ def test_one_rice_ball_is_stocked_onto_its_slot(tmp_path) -> None:
     assert (tmp_path / "run" / "t0_shelf.png").exists()
 
 
-def test_an_unknown_layout_is_refused() -> None:
+def test_an_unknown_layout_or_another_scenes_is_refused() -> None:
     result = runner.invoke(app, ["run", "stock", "--layout", "nowhere"])
     assert result.exit_code == 2 and "no layout 'nowhere'" in result.output
+    result = runner.invoke(app, ["run", "stock", "--scene", "store"])
+    words = " ".join(result.output.replace("│", " ").split())
+    assert result.exit_code == 2 and "is for scene 'store_stock', not 'store'" in words

@@ -14,11 +14,13 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+import cv2
 import numpy as np
 
 from services.bus.messages import SimTruth, TrueObject
-from services.stock.display import Slot, display_positions
-from services.stock.layout import ShelfLayout
+from services.world.display import Slot, display_positions
+from services.world.shelf import board_half_m
+from services.world.shelf_layouts import ShelfLayout, product_footprint, shelf_furniture
 from services.world.spec import Scene
 
 
@@ -131,3 +133,80 @@ def fallen(
             continue
         out.append(o.name)
     return out
+
+
+def shelf_picture(layout, scene, truth, filled: list[tuple[int, int]], px_per_m: float = 1400.0):
+    """The layout's tiers seen from above (the shelf's front at the bottom): every planned
+    slot's outline (green: filled and on it, red: filled and not, grey: not filled this run)
+    and each rice ball where it stands (dark), with a legend."""
+    import numpy as np
+
+    from services.evaluator.stock import score_slots, slots_now
+
+    shelf = shelf_furniture(scene, layout.shelf)
+    hx, hy = board_half_m(shelf)
+    slots = slots_now(layout, scene, truth)
+    ok = {(s.row, s.index): s.success for s in score_slots(truth, layout, scene, filled)}
+    tiers = sorted({s.tier for s in slots})
+    w, h_tier, top = int(2 * hx * px_per_m) + 40, int(2 * hy * px_per_m) + 40, 50
+    img = np.full((top + h_tier * len(tiers), w, 3), 255, np.uint8)
+    yaw = math.radians(shelf.pose.yaw_deg)
+    c, s_ = math.cos(yaw), math.sin(yaw)
+
+    def board_px(tier_i: int, wx: float, wy: float, centre) -> tuple[int, int]:
+        # world -> the board's frame (x along it, y to the back), then pixels (back at top)
+        dx, dy = wx - centre[0], wy - centre[1]
+        bx, by = c * dx + s_ * dy, -s_ * dx + c * dy
+        return int(w / 2 + bx * px_per_m), int(top + tier_i * h_tier + h_tier / 2 - by * px_per_m)
+
+    for ti, tier in enumerate(tiers):
+        mine = [x for x in slots if x.tier == tier]
+        # the board's centre in the world: from a slot's board and world coordinates
+        ref = mine[0]
+        bx, by = ref.board_xyz_m[:2]
+        centre = (ref.world_xyz_m[0] - (c * bx - s_ * by), ref.world_xyz_m[1] - (s_ * bx + c * by))
+        p0 = board_px(ti, *_corner(centre, c, s_, -hx, -hy), centre)
+        p1 = board_px(ti, *_corner(centre, c, s_, hx, hy), centre)
+        cv2.rectangle(img, p0, p1, (200, 200, 200), 2)
+        cv2.putText(
+            img,
+            f"tier {tier} (front at the bottom)",
+            (10, top + ti * h_tier + 16),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.5,
+            (60, 60, 60),
+            1,
+            cv2.LINE_AA,
+        )
+        for x in mine:
+            fp = product_footprint(x.type)
+            colour = (170, 170, 170)
+            if (x.row, x.index) in ok:
+                colour = (40, 160, 40) if ok[(x.row, x.index)] else (220, 40, 40)
+            cx, cy = board_px(ti, x.world_xyz_m[0], x.world_xyz_m[1], centre)
+            ax, ay = (fp.x_m[1] - fp.x_m[0]) / 2 * px_per_m, (fp.y_m[1] - fp.y_m[0]) / 2 * px_per_m
+            cv2.rectangle(
+                img, (int(cx - ax), int(cy - ay)), (int(cx + ax), int(cy + ay)), colour, 2
+            )
+        for o in truth.objects:
+            near = [x for x in mine if x.type == o.type]
+            if not near or not any(abs(o.position_m[2] - x.world_xyz_m[2]) < 0.03 for x in near):
+                continue
+            px, py = board_px(ti, o.position_m[0], o.position_m[1], centre)
+            if 0 <= px < w and top + ti * h_tier <= py < top + (ti + 1) * h_tier:
+                cv2.circle(img, (px, py), 5, (30, 30, 30), -1)
+    cv2.putText(
+        img,
+        "planned slots: green on it, red missed, grey not stocked; dots: rice balls",
+        (10, 30),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.55,
+        (0, 0, 0),
+        1,
+        cv2.LINE_AA,
+    )
+    return img
+
+
+def _corner(centre, c: float, s: float, bx: float, by: float) -> tuple[float, float]:
+    return centre[0] + c * bx - s * by, centre[1] + s * bx + c * by

@@ -1,15 +1,16 @@
 """The stock task's flow (store paper Fig. 2): rice balls from the container onto the shelf by
 the layout, up to three of a type at a time, over bus calls only.
 
-Before the transports the robot drives to its work pose (where the arm reaches both the
-container and the shelf's pulled-out board: the calibration's base pose) and pulls out the
-boards the layout uses. A request "n of type T" is then one trial: transports until n are
-displayed or one fails. Per transport: DETECT + PLAN (the container camera's detection
-through the calibrated camera pose, the greedy grasp plan 3 -> 2 -> 1, retried on fresh
-detections K times) -> GRASP (a URScript program from the pick template: over the group,
-down, close, up, to the waypoint; the fingers must hold something) -> DISPLAY (the place
-template: over the slots, down, let go by a few mm, up, to the waypoint). At the end the boards
-are pushed back. Each step is timed by the shared runner and is an event.
+Before the transports the robot stands before the shelf and pulls out the boards the layout
+uses, then drives to the container. A request "n of type T" is one trial: transports until n
+are displayed (or ``failures_per_request`` of them failed). Per transport: PLAN (the container
+camera's detection through the calibrated camera pose, the greedy grasp plan 3 -> 2 -> 1,
+retried on fresh detections K times) -> GRASP (a URScript program from the pick template: over
+the group, down, close, up, to the waypoint; the fingers must hold something) -> CARRY (the
+base to the row's display pose) -> DISPLAY (the place template: over the slots, down, let go
+by a few mm, up, to the waypoint) -> RETURN (back to the container). At the end the boards are
+pushed back. Each step is timed by the shared runner and is an event. A failed transport opens
+the hand, lifts it and goes back to the container; where its grasp failed is not tried again.
 
 Slots are filled row by row of the type, each row from the back towards the front, a group of
 n in n consecutive free slots of one row.
@@ -18,6 +19,7 @@ n in n consecutive free slots of one row.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -34,10 +36,10 @@ from services.perception.messages import ContainerReply, ContainerRequest
 from services.skills.board import pull_board, push_board
 from services.skills.client import RobotClient
 from services.stock import transport as tp
-from services.stock.display import Slot
 from services.stock.grasp_plan import GraspPlan, plan_transport
 from services.task.errors import StepFailed
 from services.task.runner import ItemOutcome, StepRunner, TaskEvent
+from services.world.display import Slot
 from services.world.shelf import handle_in_world, slide_out_direction
 from services.world.spec import Furniture
 
@@ -53,6 +55,9 @@ class StockConfig:
     # A request (n of a type) gives up after this many failed transports: 1 for the paper's
     # trials (a failed grasp fails its trial); more to stock a whole layout.
     failures_per_request: int = 1
+    # The base's top speed with items in the hand (they hang from their top 25 mm; braking
+    # swings them about the closing axis, and they are set down where they then stand).
+    carry_speed_m_s: float = 0.15
     transport: tp.TransportConfig = field(default_factory=tp.TransportConfig)
 
 
@@ -100,6 +105,8 @@ class Request:
 # The base's centre this far before the shelf's centre to work its boards (from 0.95 m, a
 # 0.35 m pull brought the handle so near the arm's base that IK found no path).
 SHELF_STANDOFF_M = 1.1
+BASE_STILL_M = 2e-4  # the base is still when it moves less than this (m, rad) in 0.1 s
+BASE_SETTLE_S = 10.0
 # To display on a row, the base stands beside the shelf's front, its side to the shelf and
 # facing along it (shelf frame: DISPLAY_BACK_M before its centre, DISPLAY_ALONG_M from the
 # row's line towards the shelf's -x): the arm reaches the row's slots out to its right
@@ -126,7 +133,7 @@ def shelf_pose(
 def display_pose(shelf: Furniture, row_x_m: float) -> tuple[float, float, float]:
     """Where the base stands to display on a row whose items' centre line is at ``row_x_m``
     (the board's and the shelf's x), facing along the shelf's -x."""
-    from services.stock.display import shelf_to_world
+    from services.world.display import shelf_to_world
 
     x, y = shelf_to_world(shelf, row_x_m - DISPLAY_ALONG_M, -DISPLAY_BACK_M)
     return (float(x), float(y), float(math.radians(shelf.pose.yaw_deg) + math.pi))
@@ -172,7 +179,7 @@ class StockRun:
 
     def prepare(self) -> None:
         """Before the shelf, pull out the boards the layout uses; then to the work pose."""
-        self.robot.drive(*self.site.shelf_pose)
+        self._drive(self.site.shelf_pose)
         out = slide_out_direction(self.site.shelf)
         for tier in self._tiers():
             got = pull_board(
@@ -182,14 +189,14 @@ class StockRun:
                 raise StepFailed(f"pulling tier {tier}'s board out: {got.reason}")
             self.pulled[tier] = got.moved_m
         self._stow()  # (driving with the hand at the handle pushed the board back in)
-        self.robot.drive(*self.site.container_pose)
+        self._drive(self.site.container_pose)
         self.waypoint = self._waypoint()
         self._script(tp.render_waypoint(self.waypoint), "to the waypoint")
 
     def finish(self) -> None:
         """Back before the shelf, push the boards in."""
         self._stow()
-        self.robot.drive(*self.site.shelf_pose)
+        self._drive(self.site.shelf_pose)
         out = slide_out_direction(self.site.shelf)
         for tier in self._tiers():
             pulled = self.pulled.get(tier, self.config.pull_m)
@@ -198,6 +205,20 @@ class StockRun:
             )
             if not got.ok:
                 raise StepFailed(f"pushing tier {tier}'s board back: {got.reason}")
+
+    def _drive(self, pose: tuple[float, float, float], speed_m_s: float = 0.5) -> None:
+        """The base to ``pose``, and still there: the drive's goal counts as reached within
+        1 cm, and a URScript program's poses are in the arm's base frame, so a placement
+        planned from a base still creeping landed 7-12 mm off its slot."""
+        self.robot.drive(*pose, speed_m_s=speed_m_s)
+        before = np.array(self.robot.base_pose())
+        deadline = time.monotonic() + BASE_SETTLE_S
+        while time.monotonic() < deadline:
+            time.sleep(0.1)
+            now = np.array(self.robot.base_pose())
+            if np.abs(now - before).max() < BASE_STILL_M:
+                return
+            before = now
 
     def _stow(self) -> None:
         """The arm folded over the body (to drive)."""
@@ -262,7 +283,7 @@ class StockRun:
             up[2, 3] += 0.1
             self.robot.move_tcp(up, duration_s=1.5)
             self._script(tp.render_waypoint(self.waypoint), "to the waypoint")
-            self.robot.drive(*self.site.container_pose)
+            self._drive(self.site.container_pose)
         except StepFailed:
             pass
 
@@ -355,7 +376,9 @@ class StockRun:
         except StepFailed:
             self.failed_at.append(np.asarray(plan_.centroid_m[:2]))
             raise
-        self.steps.timed(o, "carry", self.robot.drive, *self.site.display_poses[slots[0].row])
+        self.steps.timed(
+            o, "carry", self._drive, self.site.display_poses[slots[0].row], cfg.carry_speed_m_s
+        )
 
         def display_step() -> None:
             q = self.robot.joints()
@@ -372,7 +395,7 @@ class StockRun:
         o.displayed = True
         o.arm_at_s, o.placed_at_s = t_arm, self.robot.sim_time_s()
         o.arm_sim_s = o.placed_at_s - t_arm
-        self.steps.timed(o, "return", self.robot.drive, *self.site.container_pose)
+        self.steps.timed(o, "return", self._drive, self.site.container_pose)
 
     def _script(self, text: str, what: str) -> ScriptReply:
         reply = self.robot.call(
@@ -408,8 +431,8 @@ def stock_site(
     """The flow's map: the scene file's shelf, the container layout, the calibration, the
     base poses before them and the layout's slots with the boards out by ``pull_m``."""
     from services.perception.container_layout import load_containers
-    from services.stock.display import display_positions
-    from services.stock.layout import shelf_furniture
+    from services.world.display import display_positions
+    from services.world.shelf_layouts import shelf_furniture
 
     shelf = shelf_furniture(scene, layout.shelf)
     slots = display_positions(layout, scene, slide_m=pull_m)

@@ -60,9 +60,11 @@ class PlanFailure:
 class GraspLimits:
     max_opening_m: float  # the gripper's stroke
     finger_m: float = 0.012  # a finger's thickness along the closing axis
-    # The least room between a finger and what it passes: the detection puts an edge 1-2 mm
-    # off (0.5 mm let a finger land on the next ball's top, in 13 mm gaps).
-    clearance_m: float = 0.002
+    # The least room between a finger and what it passes, as measured: the detection's
+    # regions are 0.5-1.7 mm wider than a ball's 36 mm band, the fingers hold its 35 mm body,
+    # so the true room is 1-3 mm more (0.5 mm let a finger land on the next ball's top in a
+    # gap measured 13 mm; at 2 mm a seed's first balls, 13 and 15.6 mm off, were never taken).
+    clearance_m: float = 0.0015
     margin_m: float = 0.004  # each finger this far off the group where there is room
     # The container's inner walls along its columns (container x); None: no walls.
     walls_m: tuple[float, float] | None = None

@@ -33,9 +33,9 @@ from services.calibration.file import CalibrationFile
 from services.calibration.target import top_down_tcp
 from services.perception.container_layout import ContainerLayout
 from services.robots.description import RobotDescription
-from services.stock.display import Slot
 from services.stock.grasp_plan import GraspLimits, GraspPlan
-from services.stock.layout import product_footprint
+from services.world.display import Slot
+from services.world.shelf_layouts import product_footprint
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -13,8 +13,13 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from services.stock.layout import ShelfLayout, product_footprint, row_positions, shelf_furniture
 from services.world.shelf import SHELF_SIDE_M
+from services.world.shelf_layouts import (
+    ShelfLayout,
+    product_footprint,
+    row_positions,
+    shelf_furniture,
+)
 from services.world.spec import Furniture, Scene
 
 

@@ -315,7 +315,9 @@ def run(
 
 
 def experiment(
-    sets: Annotated[int, typer.Option(min=1, help="Sets of 18 rice balls (paper: 5).")] = 5,
+    sets: Annotated[
+        int, typer.Option(min=1, help="Sets of 18 rice balls (paper: 5; ~10 min a set).")
+    ] = 5,
     seed: Annotated[int, typer.Option(help="First set's seed.")] = 0,
     whole: Annotated[
         bool,

@@ -245,16 +245,16 @@ def test_calibrate_the_container_camera_on_the_sim(tmp_path, monkeypatch) -> Non
     floor = np.array([0.25, 0.85, 0.41, 1.0])
     mapped = fitted @ np.linalg.inv(truth) @ floor
     assert np.linalg.norm(mapped[:3] - floor[:3]) < 3 * s_m + 0.001
-    # The container's safe area in the UR base frame (the robot stood at (0.25, 0.22)
-    # facing +y; the UR base's x points back: the container's centre is at x = -0.63): its
-    # inside, 480 x 340 mm, less the palm's half diagonal (67 mm) and 5 mm; a target 5 mm
+    # The container's safe area in the UR base frame (the robot stood at (0.25, 0.17)
+    # facing +y; the UR base's x points back: the container's centre is at x = -0.68): its
+    # inside, 580 x 380 mm, less the palm's half diagonal (67 mm) and 5 mm; a target 5 mm
     # from a wall is moved in. (The base stops within 1 cm of its goal.)
     safe = cal.areas["container"].safe_area
-    assert safe.center_xy_m == pytest.approx((-0.63, 0.0), abs=0.01)
+    assert safe.center_xy_m == pytest.approx((-0.68, 0.0), abs=0.01)
     assert safe.yaw_deg == pytest.approx(90.0, abs=0.5)
-    assert safe.half_extents_m == pytest.approx((0.24 - 0.0721, 0.17 - 0.0721), abs=1e-3)
+    assert safe.half_extents_m == pytest.approx((0.29 - 0.0721, 0.19 - 0.0721), abs=1e-3)
     yaw = math.radians(safe.yaw_deg)
     at_wall = np.add(safe.center_xy_m, 0.165 * np.array([-math.sin(yaw), math.cos(yaw)]))
     clamped, moved = safe.area().clamp(at_wall)
     inward = np.linalg.norm(clamped - np.asarray(safe.center_xy_m))
-    assert moved and inward == pytest.approx(0.17 - 0.0721, abs=1e-3)
+    assert moved and inward == pytest.approx(0.19 - 0.0721, abs=1e-3)

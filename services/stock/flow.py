@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -105,8 +105,9 @@ class Request:
 # The base's centre this far before the shelf's centre to work its boards (from 0.95 m, a
 # 0.35 m pull brought the handle so near the arm's base that IK found no path).
 SHELF_STANDOFF_M = 1.1
-BASE_STILL_M = 2e-4  # the base is still when it moves less than this (m, rad) in 0.1 s
-BASE_SETTLE_S = 10.0
+BASE_AT_M, BASE_AT_RAD = 5e-4, 1e-3  # the base at its goal
+BASE_STILL_M, BASE_STILL_S = 2e-4, 0.2  # or still: less than this (m, rad) in this sim time
+BASE_SETTLE_S = 10.0  # (wall) then it goes on from where it stands
 # To display on a row, the base stands beside the shelf's front, its side to the shelf and
 # facing along it (shelf frame: DISPLAY_BACK_M before its centre, DISPLAY_ALONG_M from the
 # row's line towards the shelf's -x): the arm reaches the row's slots out to its right
@@ -170,6 +171,7 @@ class StockRun:
         self.limits = tp.grasp_limits(site.container, self.model)
         self.filled: set[tuple[int, int]] = set()
         self.pulled: dict[int, float] = {}  # how far each board was pulled out (the hand's)
+        self.slots = list(site.slots)  # moved to where the hand left each board
         self.failed_at: list[np.ndarray] = []  # where grasps failed (world x, y)
         self.waypoint: list[float] = []
 
@@ -188,6 +190,12 @@ class StockRun:
             if not got.ok:
                 raise StepFailed(f"pulling tier {tier}'s board out: {got.reason}")
             self.pulled[tier] = got.moved_m
+        self.slots = [
+            s
+            if s.tier not in self.pulled
+            else _slid(s, out, self.pulled[s.tier] - self.config.pull_m)
+            for s in self.site.slots
+        ]
         self._stow()  # (driving with the hand at the handle pushed the board back in)
         self._drive(self.site.container_pose)
         self.waypoint = self._waypoint()
@@ -209,16 +217,32 @@ class StockRun:
     def _drive(self, pose: tuple[float, float, float], speed_m_s: float = 0.5) -> None:
         """The base to ``pose``, and still there: the drive's goal counts as reached within
         1 cm, and a URScript program's poses are in the arm's base frame, so a placement
-        planned from a base still creeping landed 7-12 mm off its slot."""
+        planned from a base still creeping lands off its slot by as much. It waits until the
+        base is within ``BASE_AT_M`` of the goal, or moves less than ``BASE_STILL_M`` over
+        ``BASE_STILL_S`` of sim time (held short, by a contact); by sim time, not the wall's:
+        while the sim renders a frame it does not step, and a base that had not moved over
+        0.1 s of the wall's was taken for still 1 cm short (its items landed 6-11 mm off)."""
         self.robot.drive(*pose, speed_m_s=speed_m_s)
-        before = np.array(self.robot.base_pose())
+        goal = np.asarray(pose, float)
+
+        def read() -> tuple[float, np.ndarray]:
+            s = self.robot.state()
+            q = dict(zip(s.names, s.positions, strict=True))
+            return s.header.stamp_s, np.array([q[n] for n in self.model.base_joints])
+
+        t0, before = read()
         deadline = time.monotonic() + BASE_SETTLE_S
         while time.monotonic() < deadline:
-            time.sleep(0.1)
-            now = np.array(self.robot.base_pose())
-            if np.abs(now - before).max() < BASE_STILL_M:
+            time.sleep(0.05)
+            t, now = read()
+            off = now - goal
+            off[2] = (off[2] + math.pi) % (2 * math.pi) - math.pi
+            if math.hypot(off[0], off[1]) < BASE_AT_M and abs(off[2]) < BASE_AT_RAD:
                 return
-            before = now
+            if t - t0 >= BASE_STILL_S:
+                if np.abs(now - before).max() < BASE_STILL_M:
+                    return
+                t0, before = t, now
 
     def _stow(self) -> None:
         """The arm folded over the body (to drive)."""
@@ -290,7 +314,7 @@ class StockRun:
     def _free_slots(self, type_: str, n: int) -> list[Slot] | None:
         """n consecutive free slots of one row of the type, the deepest first."""
         rows: dict[int, list[Slot]] = {}
-        for s in self.site.slots:
+        for s in self.slots:
             if s.type == type_:
                 rows.setdefault(s.row, []).append(s)
         for row in sorted(rows):
@@ -408,6 +432,13 @@ class StockRun:
         if not reply.ok:
             raise StepFailed(f"{what}: {reply.error}")
         return reply
+
+
+def _slid(slot: Slot, out: np.ndarray, by_m: float) -> Slot:
+    """``slot`` with its board ``by_m`` farther out (along ``out``, world)."""
+    world = np.add(slot.world_xyz_m, by_m * out)
+    shelf = np.add(slot.shelf_xyz_m, (0.0, -by_m, 0.0))  # a board slides out along the shelf's -y
+    return replace(slot, world_xyz_m=tuple(map(float, world)), shelf_xyz_m=tuple(map(float, shelf)))
 
 
 def container_picture(reply: ContainerReply, plan: GraspPlan) -> np.ndarray:

@@ -29,7 +29,14 @@ from services.calibration.file import calibration_path, load_calibration
 from services.evaluator.stock import fallen, score_slots, shelf_picture
 from services.perception.container_layout import container_layout
 from services.stock.flow import Request, StockConfig, TransportOutcome, stock_site
-from services.stock.report import PAPER_TABLE_I, StockReport, by_n, trial_times
+from services.stock.report import (
+    PAPER_TABLE_I,
+    StockReport,
+    by_n,
+    by_request,
+    check_text,
+    trial_times,
+)
 from services.stock.service import StockService
 from services.stock.task import TASK
 from services.task.errors import StepFailed
@@ -192,7 +199,8 @@ def _trial(svc, session, record, site, spec, lay, wanted, cfg, trial, seed, quie
                 )
                 progress.console.print(
                     f"transport {o.index} ({o.type}, {o.n} of {o.want} wanted): {mark} — "
-                    f"arm {o.arm_sim_s:.1f} s sim, {o.wall_s:.1f} s wall",
+                    f"check {escape(check_text(o))}, arm {o.arm_sim_s:.1f} s sim, "
+                    f"{o.wall_s:.1f} s wall",
                     highlight=False,
                 )
 
@@ -375,9 +383,15 @@ def table_i_figures(record: RunRecord, whole: RunRecord | None) -> dict:
             }
             for n in (3, 2, 1)
         ],
+        "trials": [
+            {"n": n, "trials": a, "successes": ok}
+            for n, (a, ok) in sorted(by_request(record.trials).items(), reverse=True)
+        ],
         "on_slot": s["on_slot"],
         "slots": s["slots"],
         "fell": s["fell"],
+        "check_agrees": s["check_agrees"],
+        "checked": s["checked"],
         "median_trial_sim_s": s["median_trial_sim_s"],
         "trial_sim_s": trial_times(record.trials),
         "report": str(record.directory / "report.md"),
@@ -424,6 +438,24 @@ def print_table_i(f: dict) -> None:
             _rate(r["paper_successes"], r["paper_attempts"]),
         )
     console.print(table)
+    trials = Table(
+        title="Trials by rice balls asked for at once",
+        title_justify="left",
+        caption="ok: as many as asked on their slots, however many grasps it took.",
+        caption_justify="left",
+    )
+    for col in ("asked", "trials", "ok", "rate %"):
+        trials.add_column(col, justify="right")
+    for r in f["trials"]:
+        trials.add_row(
+            str(r["n"]), str(r["trials"]), str(r["successes"]), _rate(r["successes"], r["trials"])
+        )
+    console.print(trials)
+    console.print(
+        f"the robot's own check agreed with the evaluator on {f['check_agrees']} of "
+        f"{f['checked']} transports it looked at",
+        highlight=False,
+    )
     console.print(
         f"{f['on_slot']}/{f['slots']} rice balls on their slots, {f['fell']} fell; median "
         f"time per trial {seconds(f['median_trial_sim_s'])} sim (paper: about 20 s)",

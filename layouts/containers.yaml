@@ -15,4 +15,6 @@ containers:
     max_width_m: 0.055
     # A rim or wall seen a few mm inside through a calibrated camera pose: ~10 mm wide.
     min_width_m: 0.02
+    # Packed with every label (the items' fronts) towards the container's -x end.
+    labels_toward: -x
     max_area_m2: 0.0055

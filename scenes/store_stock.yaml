@@ -2,7 +2,7 @@
 # types of nine, on a side table under an RGB-D camera, and an empty three-tier display shelf
 # facing the robot to stock them onto (its boards slide out). As the stock task sets them, the
 # rice balls stand in three columns along the container's length, each column one type, each ball upright with its
-# label (-y, its marker face) towards the container's +x end. Each seed moves every ball by up
+# label (-y, its marker face) towards the container's -x end. Each seed moves every ball by up
 # to 3 mm and turns it by up to 3 deg (jitter). The robot and its sensors are store.yaml's.
 name: store_stock
 description: A container of 27 rice balls (3 types x 9) in columns; an empty display shelf.
@@ -107,30 +107,30 @@ clock: 2026-12-18T09:00
 # (12 mm) with the calibration's and the detection's few mm to spare; at 55 mm a finger landed
 # on the next ball now and then, and two left 13 mm apart could not be taken.
 objects:
-  - {type: rice_ball, support: container, pose: {x_m: -0.24, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: -0.18, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: -0.12, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: -0.06, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: 0.00, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: 0.06, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: 0.12, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: 0.18, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball, support: container, pose: {x_m: 0.24, y_m: -0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.24, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.18, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.12, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.06, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.00, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.06, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.12, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.18, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.24, y_m: 0.00, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.24, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.18, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.12, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.06, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.00, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.06, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.12, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.18, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
-  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.24, y_m: 0.12, yaw_deg: 90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: -0.24, y_m: -0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: -0.18, y_m: -0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: -0.12, y_m: -0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: -0.06, y_m: -0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.00, y_m: -0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.06, y_m: -0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.12, y_m: -0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.18, y_m: -0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball, support: container, pose: {x_m: 0.24, y_m: -0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.24, y_m: 0.00, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.18, y_m: 0.00, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.12, y_m: 0.00, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: -0.06, y_m: 0.00, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.00, y_m: 0.00, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.06, y_m: 0.00, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.12, y_m: 0.00, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.18, y_m: 0.00, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_tuna, support: container, pose: {x_m: 0.24, y_m: 0.00, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.24, y_m: 0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.18, y_m: 0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.12, y_m: 0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: -0.06, y_m: 0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.00, y_m: 0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.06, y_m: 0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.12, y_m: 0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.18, y_m: 0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}
+  - {type: rice_ball_kelp, support: container, pose: {x_m: 0.24, y_m: 0.12, yaw_deg: -90}, posture: default, expiry: 2026-12-19T22:00}

@@ -10,6 +10,7 @@ depth noise and dropped pixels; each box's pixels are its truth mask.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import msgspec
@@ -274,7 +275,11 @@ def test_a_bad_layout_file_names_file_line_and_field(tmp_path) -> None:
     with pytest.raises(ConfigError) as info:
         load_containers(path)
     assert info.value.line == 2 and "max_width_m" in str(info.value)  # the entry's line
-    path.write_text(path.read_text().replace("-1", "0.055"))
+    path.write_text(path.read_text().replace("-1", "0.055") + "    labels_toward: up\n")
+    with pytest.raises(ConfigError) as info:
+        load_containers(path)
+    assert info.value.line == 8 and "labels_toward" in str(info.value)
+    path.write_text(path.read_text().replace("    labels_toward: up\n", ""))
     with pytest.raises(ValueError, match="no container layout for scene 'store'"):
         container_layout(load_scene("store"), path)
 
@@ -291,6 +296,13 @@ def test_the_shipped_layout_is_the_stock_scenes_columns() -> None:
         if o.support == "container":
             placed.setdefault(o.type, set()).add(o.pose.y_m)
     assert {c.type: {c.baseline_m} for c in layout.columns} == placed
+    # and the items' labels (their -y) look where the file says the crate is packed to
+    sign = 1.0 if layout.labels_toward == "+x" else -1.0
+    for o in spec.objects:
+        if o.support == "container":
+            yaw = math.radians(o.pose.yaw_deg)
+            front = np.array([math.sin(yaw), -math.cos(yaw)])  # the item's -y, container frame
+            np.testing.assert_allclose(front, [sign, 0.0], atol=1e-9)
 
 
 def test_touching_items_are_one_region_too_wide_and_left_out() -> None:

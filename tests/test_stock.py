@@ -20,10 +20,11 @@ from services.robots.ur5e import UR5E
 from services.stock import transport as tp
 from services.stock.flow import TransportOutcome, shelf_pose, stock_site
 from services.stock.grasp_plan import GraspPlan
-from services.stock.report import by_n, grasp_ok, trial_times
+from services.stock.report import by_n, by_request, grasp_ok, trial_times
 from services.task.record import TrialResult
 from services.world.display import display_positions
-from services.world.shelf_layouts import load_layouts, product_footprint
+from services.world.shelf import slide_out_direction
+from services.world.shelf_layouts import load_layouts, product_footprint, shelf_furniture
 from services.world.spec import load_scene
 
 CFG = tp.TransportConfig()
@@ -101,16 +102,42 @@ def test_the_calibration_moves_the_grasp_by_its_oblique_correction(scene) -> Non
 def test_the_placement_closes_along_the_row_at_the_items_height(scene, layout) -> None:
     slots = display_positions(layout, scene, slide_m=0.35)
     row = [s for s in slots if s.row == 0]
-    tcp = tp.place_pose(row[-1:], 0.107, CFG)
+    cont = container_layout(scene)
+    grasp = tp.grasp_pose(_plan((0.25, 0.73, 0.45)), cont, 0.41, 0.097, None, CFG, "container")
+    tcp = tp.place_pose(row[-1:], grasp, CFG)
     fp = product_footprint("rice_ball")
     board = row[-1].world_xyz_m[2] + fp.z_m[0]
-    assert tcp[2, 3] == pytest.approx(board + 0.107 + CFG.drop_m)
+    assert tcp[2, 3] == pytest.approx(board + grasp.drop_m + CFG.drop_m)
     step = np.subtract(row[1].world_xyz_m[:2], row[0].world_xyz_m[:2])
     assert abs(tcp[:3, 1] @ [*(step / np.linalg.norm(step)), 0]) == pytest.approx(1.0)
-    two = tp.place_pose(row[:2], 0.107, CFG)  # a pair: midway between its slots
+    two = tp.place_pose(row[:2], grasp, CFG)  # a pair: midway between its slots
     np.testing.assert_allclose(
         two[:2, 3], np.mean([s.world_xyz_m[:2] for s in row[:2]], axis=0), atol=1e-12
     )
+
+
+@pytest.mark.parametrize("labels", ["+x", "-x"])
+def test_the_items_are_put_down_with_their_labels_to_the_shelfs_front(scene, layout, labels):
+    """The crate's items look to one end (the container layout says which); taken with the
+    TCP's y along the container's x, they are turned so their fronts look out of the shelf
+    (put down the other way round, a first version showed the customer their backs)."""
+    cont = container_layout(scene)
+    cont = type(cont)(
+        **{**{f: getattr(cont, f) for f in cont.__struct_fields__}, "labels_toward": labels}
+    )
+    grasp = tp.grasp_pose(_plan((0.25, 0.73, 0.45)), cont, 0.41, 0.097, None, CFG, "container")
+    axis = np.array([*tp.column_axis(cont), 0.0])
+    held_front = grasp.front_y * grasp.tcp[:3, 1]  # the items' fronts, in the world, as held
+    np.testing.assert_allclose(held_front, axis if labels == "+x" else -axis, atol=1e-12)
+    slot = display_positions(layout, scene, slide_m=0.35)[0]
+    tcp = tp.place_pose([slot], grasp, CFG)
+    # The items keep their turn in the hand: their fronts go where front_y * TCP y goes.
+    out = slide_out_direction(shelf_furniture(scene, layout.shelf))
+    np.testing.assert_allclose(grasp.front_y * tcp[:3, 1], out, atol=1e-9)
+    # The pick turns the hand so over the grasp, lifted, before it carries them.
+    carry = tp.carry_pose(grasp, tcp, CFG)
+    np.testing.assert_allclose(carry[:3, :3], tcp[:3, :3])
+    np.testing.assert_allclose(carry[:3, 3], grasp.tcp[:3, 3] + [0, 0, CFG.above_m])
 
 
 def test_the_programs_parse_and_carry_the_poses() -> None:
@@ -119,11 +146,11 @@ def test_the_programs_parse_and_carry_the_poses() -> None:
     tcp = np.eye(4)
     tcp[:3, 3] = [0.3, 0.8, 0.5]
     pose = frame.to_base(tcp, q)
-    text = tp.pick_program(pose, 0.044, [0.0, -1.2, 1.6, -1.97, -1.57, 0.0], CFG)
+    text = tp.pick_program(pose, pose, 0.044, [0.0, -1.2, 1.6, -1.97, -1.57, 0.0], CFG)
     program = urscript.parse(text, "pick.script")
     assert program is not None and "rq_close()" in text and f"{CFG.above_m:g}" in text
     with pytest.raises(ValueError, match="not finite"):
-        tp.pick_program(pose, float("nan"), [0.0] * 6, CFG)
+        tp.pick_program(pose, pose, float("nan"), [0.0] * 6, CFG)
     urscript.parse(tp.place_program(pose, 0.042, [0.0] * 6, CFG), "place.script")
     urscript.parse(tp.render_waypoint([0.0] * 6), "waypoint.script")
 
@@ -175,9 +202,13 @@ def _truth(objects, slide) -> SimTruth:
     )
 
 
-def _ball(name, xyz, tilt_deg=0.0, type_="rice_ball") -> TrueObject:
-    t = math.radians(tilt_deg)
-    rot = [[1, 0, 0], [0, math.cos(t), -math.sin(t)], [0, math.sin(t), math.cos(t)]]
+def _ball(name, xyz, tilt_deg=0.0, type_="rice_ball", yaw_deg=-90.0) -> TrueObject:
+    """An item turned by ``yaw_deg`` (the store_stock shelf's slots: -90, their fronts out),
+    then leaning by ``tilt_deg``."""
+    t, y = math.radians(tilt_deg), math.radians(yaw_deg)
+    lean = np.array([[1, 0, 0], [0, math.cos(t), -math.sin(t)], [0, math.sin(t), math.cos(t)]])
+    turn = np.array([[math.cos(y), -math.sin(y), 0], [math.sin(y), math.cos(y), 0], [0, 0, 1]])
+    rot = (turn @ lean).tolist()
     return TrueObject(name=name, type=type_, position_m=tuple(xyz), rotation=rot, speed_m_s=0.0)
 
 
@@ -194,11 +225,16 @@ def test_the_evaluator_scores_slots_where_the_board_is(scene, layout) -> None:
     truth = _truth(objects, 0.3)
     got = score_slots(truth, layout, scene, [(0, 3), (0, 2), (0, 1)])
     assert [s.success for s in got] == [True, False, False]
+    assert got[0].turn_deg == pytest.approx(0.0, abs=1e-9)
     assert got[0].distance_m == pytest.approx(0.004) and got[0].item == "a"
     assert got[2].tilt_deg == pytest.approx(30.0)
     # the same items with the board pushed back in are 0.3 m from their slots' new places
     assert not any(s.success for s in score_slots(_truth(objects, 0.0), layout, scene, [(0, 3)]))
     assert fallen(truth, layout, scene, "container") == ["c", "e"]
+    # on its place but the other way round (its label to the shelf's inside): not displayed
+    back = [_ball("a", s0.world_xyz_m, yaw_deg=90.0)]
+    (reversed_,) = score_slots(_truth(back, 0.3), layout, scene, [(0, 3)])
+    assert reversed_.turn_deg == pytest.approx(180.0) and not reversed_.success
 
 
 def test_table_i_counts_grasps_by_how_many_and_times_trials() -> None:
@@ -233,6 +269,25 @@ def test_table_i_counts_grasps_by_how_many_and_times_trials() -> None:
     assert by_n([trial]) == {1: (2, 2), 2: (1, 0)}
     assert grasp_ok(trial, outcomes[0]) and not grasp_ok(trial, outcomes[1])
     assert trial_times([trial]) == [16.0, 18.0]  # request 2 had a failed transport
+
+
+def test_a_trial_of_three_taken_one_at_a_time_counts_as_one_trial_of_three() -> None:
+    def o(i, req, want, slot):
+        return TransportOutcome(
+            index=i, request=req, type="rice_ball", want=want, n=1, slots=[slot], displayed=True
+        )
+
+    # request 0 asked for 3 (three single grasps, all on their slots); request 1 for 2 (one
+    # of its two off its slot)
+    outcomes = [o(0, 0, 3, (0, 3)), o(1, 0, 2, (0, 2)), o(2, 0, 1, (0, 1))]
+    outcomes += [o(3, 1, 2, (1, 3)), o(4, 1, 1, (1, 2))]
+    scores = {k: {"success": True} for k in ("0:3", "0:2", "0:1", "1:3")}
+    scores["1:2"] = {"success": False}
+    trial = TrialResult(
+        trial=0, seed=0, outcomes=outcomes, scores=scores, fell=[], sim_s=1.0, wall_s=1.0
+    )
+    assert by_request([trial]) == {2: (1, 0), 3: (1, 1)}
+    assert by_n([trial]) == {1: (5, 4)}
 
 
 def test_the_base_stands_before_the_container_and_the_shelf(scene, layout) -> None:

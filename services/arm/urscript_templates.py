@@ -72,7 +72,10 @@ end
 STOCK_PICK = """\
 # Take items top-down with the gripper and lift them clear.
 # grasp: the TCP closed on them; above_m: the approach and lift (m), straight up;
-# open_m: the fingers' opening over them (m); waypoint: a joint vector clear of everything.
+# open_m: the fingers' opening over them (m); carry: the TCP over the grasp, turned as it
+# will set them down (a turn about the vertical on its own: made in a joint move to the
+# waypoint, a half turn swung the held items and they were set down pushing the board);
+# waypoint: a joint vector clear of everything.
 def stock_pick():
   grasp = {grasp}
   above = pose_add(grasp, p[0, 0, {above_m}, 0, 0, 0])
@@ -81,6 +84,7 @@ def stock_pick():
   movel(grasp, a=0.5, v=0.1)
   rq_close()
   movel(above, a=0.5, v=0.25)
+  movej({carry}, a=1.2, v=1.0)
   movej({waypoint}, a=1.2, v=1.0)
 end
 """

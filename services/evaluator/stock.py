@@ -29,6 +29,9 @@ class StockTolerance:
     tolerance_m: float = 0.010
     max_tilt_deg: float = 10.0
     height_tol_m: float = 0.010
+    # Its front (the label) the slot's way within this: one put down the other way round
+    # shows the customer its back.
+    max_turn_deg: float = 20.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -40,10 +43,18 @@ class SlotScore:
     distance_m: float  # the nearest item of the type, horizontally (inf: none)
     tilt_deg: float
     height_m: float  # its frame above where the slot puts it
+    turn_deg: float  # its yaw from the slot's (0: the front the layout's way, 180: reversed)
     success: bool
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def turn_deg(obj: TrueObject, slot_yaw_deg: float) -> float:
+    """How far the object is turned about the vertical from the slot's yaw (0-180 deg)."""
+    x = np.asarray(obj.rotation, float)[:, 0]
+    yaw = math.degrees(math.atan2(x[1], x[0]))
+    return abs((yaw - slot_yaw_deg + 180.0) % 360.0 - 180.0)
 
 
 def tilt_deg(obj: TrueObject) -> float:
@@ -85,6 +96,7 @@ def score_slots(
                     distance_m=math.inf,
                     tilt_deg=0.0,
                     height_m=0.0,
+                    turn_deg=0.0,
                     success=False,
                 )
             )
@@ -95,8 +107,13 @@ def score_slots(
         )
         d = float(np.linalg.norm(np.subtract(near.position_m[:2], target[:2])))
         dz = float(near.position_m[2] - target[2])
-        tilt = tilt_deg(near)
-        ok = d <= tol.tolerance_m and tilt <= tol.max_tilt_deg and abs(dz) <= tol.height_tol_m
+        tilt, turn = tilt_deg(near), turn_deg(near, slot.world_yaw_deg)
+        ok = (
+            d <= tol.tolerance_m
+            and tilt <= tol.max_tilt_deg
+            and abs(dz) <= tol.height_tol_m
+            and turn <= tol.max_turn_deg
+        )
         scores.append(
             SlotScore(
                 row=key[0],
@@ -106,6 +123,7 @@ def score_slots(
                 distance_m=d,
                 tilt_deg=tilt,
                 height_m=dz,
+                turn_deg=turn,
                 success=ok,
             )
         )

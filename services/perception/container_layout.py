@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Literal
 
 import msgspec
 import numpy as np
@@ -73,6 +74,9 @@ class ColumnsEntry(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fie
     # wall's face where the camera's pose puts them a few mm inside (a calibrated pose is
     # off by a few tenths of a degree: 2-8 mm at the rim, 1 m away).
     min_width_m: float = 0.0
+    # How the crate is packed: the items' labels (their fronts, the -y face that goes to the
+    # customer) look towards this end of the container's x.
+    labels_toward: Literal["+x", "-x"] = "+x"
 
     def __post_init__(self) -> None:
         if not (1 <= len(self.columns) <= MAX_COLUMNS):
@@ -161,4 +165,5 @@ def container_layout(spec: Scene, path: Path | None = None) -> ContainerLayout:
         max_width_m=entry.max_width_m,
         max_area_m2=entry.max_area_m2,
         min_width_m=entry.min_width_m,
+        labels_toward=entry.labels_toward,
     )

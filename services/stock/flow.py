@@ -8,7 +8,9 @@ camera's detection through the calibrated camera pose, the greedy grasp plan 3 -
 retried on fresh detections K times) -> GRASP (a URScript program from the pick template: over
 the group, down, close, up, to the waypoint; the fingers must hold something) -> CARRY (the
 base to the row's display pose) -> DISPLAY (the place template: over the slots, down, let go
-by a few mm, up, to the waypoint) -> RETURN (back to the container). At the end the boards are
+by a few mm, up, to the waypoint) -> CHECK (the wrist camera looks at the slots just filled and
+the items' markers say whether each stands on its slot, upright: :mod:`services.stock.check`)
+-> RETURN (back to the container). At the end the boards are
 pushed back. Each step is timed by the shared runner and is an event. A failed transport opens
 the hand, lifts it and goes back to the container; where its grasp failed is not tried again.
 
@@ -32,9 +34,15 @@ from services.bus.codec import NDArray
 from services.calibration.file import CalibrationFile
 from services.calibration.target import top_down_tcp
 from services.perception.container_layout import ContainerLayout
-from services.perception.messages import ContainerReply, ContainerRequest
+from services.perception.messages import (
+    ContainerReply,
+    ContainerRequest,
+    MarkersRequest,
+    ProductMarkers,
+)
 from services.skills.board import pull_board, push_board
 from services.skills.client import RobotClient
+from services.stock import check as ck
 from services.stock import transport as tp
 from services.stock.grasp_plan import GraspPlan, plan_transport
 from services.task.errors import StepFailed
@@ -59,6 +67,7 @@ class StockConfig:
     # swings them about the closing axis, and they are set down where they then stand).
     carry_speed_m_s: float = 0.15
     transport: tp.TransportConfig = field(default_factory=tp.TransportConfig)
+    check: ck.CheckConfig = field(default_factory=ck.CheckConfig)
 
 
 @dataclass(kw_only=True)
@@ -76,6 +85,9 @@ class StockSite:
     container_name: str  # the scene's furniture it is
     calibration: CalibrationFile
     slots: list[Slot]  # the layout's, with the boards pulled out by StockConfig.pull_m
+    # The store's product table (which markers are printed on which item), by type: what the
+    # check looks for (no positions: those come from the pixels).
+    products: dict[str, list[ProductMarkers]] = field(default_factory=dict)
 
 
 @dataclass(kw_only=True)
@@ -94,6 +106,9 @@ class TransportOutcome(ItemOutcome):
     arm_sim_s: float = 0.0  # from the arm's first move to the placement
     arm_at_s: float = 0.0  # sim time of the arm's first move
     placed_at_s: float = 0.0  # and of the placement done
+    checks: list[dict] = field(default_factory=list)  # the robot's look: ck.SlotCheck's
+    check_ok: bool | None = None  # every slot in view on its place, upright (None: no look)
+    check_note: str = ""  # why there was no look
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -167,6 +182,7 @@ class StockRun:
         self.steps = StepRunner(robot=robot, step_timeout_s=self.config.step_timeout_s, emit=emit)
         self.model = robot.model
         self.frame = tp.ArmFrame(self.model)
+        self.camera_in_tcp = ck.tcp_to_camera(self.model)
         self.solver = make_solver(self.model, None)  # type: ignore[arg-type]
         self.limits = tp.grasp_limits(site.container, self.model)
         self.filled: set[tuple[int, int]] = set()
@@ -386,10 +402,16 @@ class StockRun:
         self.images(f"container_{o.index}", container_picture(replies[-1], plan_))
         t_arm = self.robot.sim_time_s()
 
+        place = tp.place_pose(slots, grasp, cfg.transport)
+
         def grasp_step() -> None:
             q = self.robot.joints()
             text = tp.pick_program(
-                self.frame.to_base(grasp.tcp, q), grasp.opening_m, self.waypoint, cfg.transport
+                self.frame.to_base(grasp.tcp, q),
+                self.frame.to_base(tp.carry_pose(grasp, place, cfg.transport), q),
+                grasp.opening_m,
+                self.waypoint,
+                cfg.transport,
             )
             self._script(text, "the pick")
             if not self.robot.holding():
@@ -406,7 +428,7 @@ class StockRun:
 
         def display_step() -> None:
             q = self.robot.joints()
-            tcp = tp.place_pose(slots, grasp.drop_m, cfg.transport)
+            tcp = place  # (world: the base stands where the carry left it)
             release = min(self.model.gripper.max_opening_m, plan_.width_m + cfg.transport.release_m)
             self._script(
                 tp.place_program(self.frame.to_base(tcp, q), release, self.waypoint, cfg.transport),
@@ -419,7 +441,46 @@ class StockRun:
         o.displayed = True
         o.arm_at_s, o.placed_at_s = t_arm, self.robot.sim_time_s()
         o.arm_sim_s = o.placed_at_s - t_arm
+        try:
+            self.steps.timed(o, "check", self._check, o, slots)
+        except StepFailed as exc:  # the items are on the shelf: recorded, and on with the run
+            o.check_note = exc.reason
+            self._script(tp.render_waypoint(self.waypoint), "to the waypoint")
         self.steps.timed(o, "return", self._drive, self.site.container_pose)
+
+    def _check(self, o: TransportOutcome, slots: list[Slot]) -> None:
+        """CHECK (:mod:`services.stock.check`): the wrist camera before and above the slots,
+        the markers query, each slot in view against the products located; back to the
+        waypoint. A look that finds an item off its slot is recorded, not retried."""
+        cfg = self.config.check
+        products = self.site.products.get(o.type)
+        if not products:
+            raise StepFailed(f"the product table has no {o.type} to look for")
+        facing = slide_out_direction(self.site.shelf)[:2]
+        target = ck.view_target(slots, cfg)
+        q = self.robot.joints()
+        for roll in (0.0, 90.0, 180.0, 270.0):  # the first turn about the view the arm reaches
+            tcp = ck.camera_view(target, facing, cfg, roll) @ np.linalg.inv(self.camera_in_tcp)
+            if self.solver.solve(tcp, q).ok:
+                break
+        else:
+            raise StepFailed("no view of the slots within the arm's reach")
+        moved = self.robot.move_tcp(tcp, duration_s=2.5)
+        if not moved.ok and moved.position_error_m > ck.VIEW_SLACK_M:
+            raise StepFailed(f"to the view of the slots: {moved.reason}")
+        reply = self.robot.markers(
+            MarkersRequest(
+                products=products,
+                camera="wrist",
+                window_s=cfg.window_s,
+                max_frames=cfg.max_frames,
+                facing_xy=(float(facing[0]), float(facing[1])),
+            )
+        )
+        checks = ck.check_slots(reply.products, slots, cfg)
+        o.checks = [c.to_dict() for c in checks]
+        o.check_ok = all(c.ok for c in checks if c.seen)
+        self._script(tp.render_waypoint(self.waypoint), "to the waypoint")
 
     def _script(self, text: str, what: str) -> ScriptReply:
         reply = self.robot.call(
@@ -462,11 +523,17 @@ def stock_site(
     """The flow's map: the scene file's shelf, the container layout, the calibration, the
     base poses before them and the layout's slots with the boards out by ``pull_m``."""
     from services.perception.container_layout import load_containers
+    from services.world.catalog import load_catalog
     from services.world.display import display_positions
+    from services.world.products import product_table
     from services.world.shelf_layouts import shelf_furniture
 
     shelf = shelf_furniture(scene, layout.shelf)
     slots = display_positions(layout, scene, slide_m=pull_m)
+    products: dict[str, list[ProductMarkers]] = {}
+    for p in product_table(scene, load_catalog().objects).products:
+        if p.markers:
+            products.setdefault(p.type, []).append(ProductMarkers.of(p))
     return StockSite(
         container_pose=container_pose(container),
         display_poses={
@@ -479,4 +546,5 @@ def stock_site(
         container_name=load_containers()[scene.name].furniture,
         calibration=calibration,
         slots=slots,
+        products=products,
     )

@@ -58,6 +58,7 @@ class Grasp:
     drop_m: float  # the TCP above the items' bottom
     corrected_m: float  # how far the two-stage correction moved the TCP (xy)
     clamped: bool  # the safe area's stage moved it
+    front_y: float = 1.0  # the held items' fronts (labels) along the TCP's +y (1) or -y (-1)
 
 
 def column_axis(layout: ContainerLayout) -> np.ndarray:
@@ -105,9 +106,13 @@ def grasp_pose(
     xy = centre[:2] + plan.tcp_offset_m * axis
     inside, moved = safe_area(layout, plan.opening_m, cfg).clamp(xy)
     z = floor_z_m + max(tallest_m, cfg.wall_top_m) + cfg.pad_clear_m
+    # The closing axis along the columns, the TCP's y against the items' fronts (of the two
+    # hand turns that close alike, the one that sets them down at the shelf, fronts out, with
+    # the wrist as it carried them: turned the other way, the wrist's half turn over the
+    # board pushed it 4-5 mm into the shelf a placement).
+    fronts = axis if layout.labels_toward == "+x" else -axis
     tcp = np.eye(4)
-    # top_down_tcp(a): the TCP's y (its closing axis) across a; a across the columns.
-    tcp[:3, :3] = top_down_tcp(math.atan2(axis[0], -axis[1]))
+    tcp[:3, :3] = top_down_tcp(math.atan2(-fronts[0], fronts[1]))  # (its y: -fronts)
     tcp[:3, 3] = [inside[0], inside[1], z]
     return Grasp(
         tcp=tcp,
@@ -115,19 +120,24 @@ def grasp_pose(
         drop_m=z - floor_z_m,
         corrected_m=float(np.linalg.norm(inside - raw[:2] - plan.tcp_offset_m * axis)),
         clamped=bool(moved),
+        front_y=-1.0,
     )
 
 
-def place_pose(slots: list[Slot], drop_m: float, cfg: TransportConfig) -> np.ndarray:
+def place_pose(slots: list[Slot], grasp: Grasp, cfg: TransportConfig) -> np.ndarray:
     """The TCP as the held items stand on ``slots`` (consecutive in one row; world, the board
-    pulled out as the slots were computed), ``drop_m`` above their bottom, the closing axis
-    along the row (the items' thickness: their own y)."""
+    pulled out as the slots were computed), ``grasp.drop_m`` above their bottom, the closing
+    axis along the row (the items' thickness: their own y), turned so that their fronts look
+    the slots' way (the slot's -y: an item put down the other way round shows the customer
+    its back, and its label to the shelf's inside)."""
     xyz = np.mean([s.world_xyz_m for s in slots], axis=0)
     board_z = xyz[2] + product_footprint(slots[0].type).z_m[0]  # (the frame above the bottom)
     yaw = math.radians(slots[0].world_yaw_deg)
-    thick = np.array([-math.sin(yaw), math.cos(yaw)])
+    front = np.array([math.sin(yaw), -math.cos(yaw)])  # the slot's -y
+    tcp_y = grasp.front_y * front
+    drop_m = grasp.drop_m
     tcp = np.eye(4)
-    tcp[:3, :3] = top_down_tcp(math.atan2(thick[0], -thick[1]))
+    tcp[:3, :3] = top_down_tcp(math.atan2(tcp_y[0], -tcp_y[1]))  # (its y: tcp_y)
     tcp[:3, 3] = [xyz[0], xyz[1], board_z + drop_m + cfg.drop_m]
     return tcp
 
@@ -148,12 +158,23 @@ class ArmFrame:
         return Pose.from_matrix(np.linalg.inv(base) @ np.asarray(world, float))
 
 
-def pick_program(grasp: Pose, opening_m: float, waypoint: list[float], cfg: TransportConfig) -> str:
+def carry_pose(grasp: Grasp, place: np.ndarray, cfg: TransportConfig) -> np.ndarray:
+    """The TCP lifted ``above_m`` over the grasp, turned as ``place`` (world): where the pick
+    turns the hand about the vertical, on its own, before the waypoint."""
+    pose = np.array(place, float)
+    pose[:3, 3] = grasp.tcp[:3, 3] + [0.0, 0.0, cfg.above_m]
+    return pose
+
+
+def pick_program(
+    grasp: Pose, carry: Pose, opening_m: float, waypoint: list[float], cfg: TransportConfig
+) -> str:
     return templates.render(
         templates.STOCK_PICK,
         grasp=grasp,
         above_m=cfg.above_m,
         open_m=opening_m,
+        carry=carry,
         waypoint=waypoint,
     )
 

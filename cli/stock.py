@@ -192,15 +192,15 @@ def _trial(svc, session, record, site, spec, lay, wanted, cfg, trial, seed, quie
             progress.advance(task, o.n if o.displayed else 0)
             if not quiet:
                 ok = now is not None and now and all(s["success"] for s in now)
-                mark = (
-                    f"[green]{o.n} on {'its slot' if o.n == 1 else 'their slots'}[/]"
-                    if ok
-                    else f"[red]not displayed[/]: {escape(o.skipped_reason or 'off its slot')}"
-                )
+                if ok:
+                    mark = f"[green]{'on its slot' if o.n == 1 else f'{o.n} on their slots'}[/]"
+                elif o.displayed:
+                    mark = "[red]off its slot[/]" if o.n == 1 else "[red]off their slots[/]"
+                else:
+                    mark = f"[red]not displayed[/]: {escape(o.skipped_reason)}"
                 progress.console.print(
-                    f"transport {o.index} ({o.type}, {o.n} of {o.want} wanted): {mark} — "
-                    f"check {escape(check_text(o))}, arm {o.arm_sim_s:.1f} s sim, "
-                    f"{o.wall_s:.1f} s wall",
+                    f"transport {o.index} {o.type} ({o.n} of {o.want}): {mark}; check "
+                    f"{escape(check_text(o))}; arm {o.arm_sim_s:.1f} s sim, {o.wall_s:.0f} s wall",
                     highlight=False,
                 )
 

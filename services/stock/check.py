@@ -9,8 +9,9 @@ horizontal), looking at the label; the wrist camera looks along the approach, so
 follows from the camera's through the hand's fixed camera mount (:func:`tcp_to_camera`). The
 markers query (store paper II.C.2: the frames of a window, DBSCAN, the 2 sigma filter) locates
 the products of the type from their printed markers; each slot is then matched with the
-nearest one located (:func:`check_slots`). Items of a group behind the front one are hidden by
-it and are not checked (``seen`` False, ``ok`` None).
+nearest one located (:func:`check_slots`); where one looks off, a second look over a longer
+window decides. Items of a group behind the front one are hidden by it and are not checked
+(``seen`` False, ``ok`` None).
 """
 
 from __future__ import annotations
@@ -41,6 +42,11 @@ class CheckConfig:
     # ~1.5 s to render on 2 cores).
     window_s: float = 0.5
     max_frames: int = 4
+    # Where a slot looks off, a second, longer look before it is said to be (four frames let
+    # a small marker's flipped pose through now and then: a ball on its slot seen 52 deg
+    # tilted, 12 mm off).
+    confirm_window_s: float = 2.0
+    confirm_max_frames: int = 12
     tolerance_m: float = 0.010  # an item this near its slot, horizontally, is on it
     max_tilt_deg: float = 10.0  # and upright within this
 

@@ -109,6 +109,7 @@ class TransportOutcome(ItemOutcome):
     checks: list[dict] = field(default_factory=list)  # the robot's look: ck.SlotCheck's
     check_ok: bool | None = None  # every slot in view on its place, upright (None: no look)
     check_note: str = ""  # why there was no look
+    looks: int = 0  # markers queries the check made (a second where the first saw one off)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -293,13 +294,14 @@ class StockRun:
             while left > 0 and failures < self.config.failures_per_request:
                 o = TransportOutcome(index=index, request=r, type=req.type, want=left)
                 index += 1
-                t0 = self.robot.sim_time_s()
+                t0, t_wall = self.robot.sim_time_s(), time.perf_counter()
                 try:
                     self._transport(o)
                 except StepFailed as exc:
                     o.skipped_reason = exc.reason
                     self._recover()
                 o.sim_s = self.robot.sim_time_s() - t0
+                o.wall_s = time.perf_counter() - t_wall
                 outcomes.append(o)
                 self.after(o)
                 if self.robot.abort_check():
@@ -451,7 +453,8 @@ class StockRun:
     def _check(self, o: TransportOutcome, slots: list[Slot]) -> None:
         """CHECK (:mod:`services.stock.check`): the wrist camera before and above the slots,
         the markers query, each slot in view against the products located; back to the
-        waypoint. A look that finds an item off its slot is recorded, not retried."""
+        waypoint. Where the first look finds an item off its slot, a second, longer one
+        decides; what it says is recorded (the item is not taken again)."""
         cfg = self.config.check
         products = self.site.products.get(o.type)
         if not products:
@@ -468,16 +471,24 @@ class StockRun:
         moved = self.robot.move_tcp(tcp, duration_s=2.5)
         if not moved.ok and moved.position_error_m > ck.VIEW_SLACK_M:
             raise StepFailed(f"to the view of the slots: {moved.reason}")
-        reply = self.robot.markers(
-            MarkersRequest(
-                products=products,
-                camera="wrist",
-                window_s=cfg.window_s,
-                max_frames=cfg.max_frames,
-                facing_xy=(float(facing[0]), float(facing[1])),
+        checks: list[ck.SlotCheck] = []
+        for window_s, frames in (
+            (cfg.window_s, cfg.max_frames),
+            (cfg.confirm_window_s, cfg.confirm_max_frames),
+        ):
+            reply = self.robot.markers(
+                MarkersRequest(
+                    products=products,
+                    camera="wrist",
+                    window_s=window_s,
+                    max_frames=frames,
+                    facing_xy=(float(facing[0]), float(facing[1])),
+                )
             )
-        )
-        checks = ck.check_slots(reply.products, slots, cfg)
+            checks = ck.check_slots(reply.products, slots, cfg)
+            o.looks += 1
+            if all(c.ok for c in checks if c.seen):
+                break  # on their slots: no second look
         o.checks = [c.to_dict() for c in checks]
         o.check_ok = all(c.ok for c in checks if c.seen)
         self._script(tp.render_waypoint(self.waypoint), "to the waypoint")

@@ -199,8 +199,8 @@ def _trial(svc, session, record, site, spec, lay, wanted, cfg, trial, seed, quie
                 else:
                     mark = f"[red]not displayed[/]: {escape(o.skipped_reason)}"
                 progress.console.print(
-                    f"transport {o.index} {o.type} ({o.n} of {o.want}): {mark}; check "
-                    f"{escape(check_text(o))}; arm {o.arm_sim_s:.1f} s sim, {o.wall_s:.0f} s wall",
+                    f"{o.index:>3} {o.type} ({o.n} of {o.want}): {mark}; check "
+                    f"{escape(check_text(o))}; arm {o.arm_sim_s:.1f} s sim",
                     highlight=False,
                 )
 

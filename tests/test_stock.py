@@ -151,7 +151,14 @@ def test_the_programs_parse_and_carry_the_poses() -> None:
     assert program is not None and "rq_close()" in text and f"{CFG.above_m:g}" in text
     with pytest.raises(ValueError, match="not finite"):
         tp.pick_program(pose, pose, float("nan"), [0.0] * 6, CFG)
-    urscript.parse(tp.place_program(pose, 0.042, [0.0] * 6, CFG), "place.script")
+    placing = tp.place_program(pose, 0.25, 0.042, [0.0] * 6, CFG)
+    urscript.parse(placing, "place.script")
+    assert "p[0, 0, 0.25, 0, 0, 0]" in placing  # in at the carry's height, then down
+    low = np.eye(4)
+    low[2, 3] = 0.8
+    assert tp.high_m(low, CFG) == pytest.approx(CFG.waypoint_m[2] - 0.8)
+    low[2, 3] = 1.0  # never less than the straight approach
+    assert tp.high_m(low, CFG) == CFG.above_m
     urscript.parse(tp.render_waypoint([0.0] * 6), "waypoint.script")
 
 

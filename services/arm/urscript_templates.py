@@ -90,15 +90,21 @@ end
 """
 
 # Gripper, top down: set the held items down at their display position and let go by a few
-# mm (release_m: the fingers' opening then), back up and out to the waypoint.
+# mm (release_m: the fingers' opening then), back up and out to the waypoint. From the
+# waypoint the hand goes straight to over the slots at the carry's height (high_m over the
+# place), then straight down: a joint move there swept the held ball through the last row's
+# front ball (pushed 20-30 mm sideways).
 STOCK_PLACE = """\
 # Set held items down top-down and let go.
-# place: the TCP as they stand on their slots; above_m: the approach and retreat (m),
-# straight up; release_m: the fingers' opening to let go (m); waypoint: a joint vector.
+# place: the TCP as they stand on their slots; high_m: over them at the carry's height (m);
+# above_m: the approach and retreat (m), straight up; release_m: the fingers' opening to let
+# go (m); waypoint: a joint vector.
 def stock_place():
   place = {place}
+  high = pose_add(place, p[0, 0, {high_m}, 0, 0, 0])
   above = pose_add(place, p[0, 0, {above_m}, 0, 0, 0])
-  movej(above, a=1.2, v=1.0)
+  movel(high, a=0.5, v=0.25)
+  movel(above, a=0.5, v=0.25)
   movel(place, a=0.5, v=0.1)
   rq_move({release_m})
   movel(above, a=0.5, v=0.25)

@@ -433,7 +433,13 @@ class StockRun:
             tcp = place  # (world: the base stands where the carry left it)
             release = min(self.model.gripper.max_opening_m, plan_.width_m + cfg.transport.release_m)
             self._script(
-                tp.place_program(self.frame.to_base(tcp, q), release, self.waypoint, cfg.transport),
+                tp.place_program(
+                    self.frame.to_base(tcp, q),
+                    tp.high_m(tcp, cfg.transport),
+                    release,
+                    self.waypoint,
+                    cfg.transport,
+                ),
                 "the placing",
             )
 

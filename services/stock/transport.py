@@ -179,12 +179,19 @@ def pick_program(
     )
 
 
+def high_m(place_world: np.ndarray, cfg: TransportConfig) -> float:
+    """How far over the place (world) the hand comes in: at the waypoint's height."""
+    return max(cfg.above_m, cfg.waypoint_m[2] - float(place_world[2, 3]))
+
+
 def place_program(
-    place: Pose, release_m: float, waypoint: list[float], cfg: TransportConfig
+    place: Pose, high: float, release_m: float, waypoint: list[float], cfg: TransportConfig
 ) -> str:
+    """``high``: over the place at the carry's height (:func:`high_m`)."""
     return templates.render(
         templates.STOCK_PLACE,
         place=place,
+        high_m=high,
         above_m=cfg.above_m,
         release_m=release_m,
         waypoint=waypoint,

@@ -324,7 +324,7 @@ def run(
 
 def experiment(
     sets: Annotated[
-        int, typer.Option(min=1, help="Sets of 18 rice balls (paper: 5; ~10 min a set).")
+        int, typer.Option(min=1, help="Sets of 18 rice balls (paper: 5; ~7 min a set on 2 cores).")
     ] = 5,
     seed: Annotated[int, typer.Option(help="First set's seed.")] = 0,
     whole: Annotated[

@@ -302,8 +302,8 @@ def test_the_base_stands_before_the_container_and_the_shelf(scene, layout) -> No
     site = stock_site(scene, layout, container_layout(scene), cal, 0.35)
     # the container at (0.25, 0.85): before its near long side, facing +y
     assert site.container_pose == pytest.approx((0.25, 0.85 - 0.63, math.pi / 2))
-    # beside the shelf's front, facing along it (+y): row 0's line (board x -0.3) is the
-    # world's y = 0.3, the base 0.1 m further along
-    assert site.display_poses[0] == pytest.approx((0.95 - 0.70, 0.4, math.pi / 2))
-    assert site.display_poses[5] == pytest.approx((0.25, -0.2, math.pi / 2))
+    # beside the shelf's front, facing along it (+y, towards the rows filled first): row 0's
+    # line (board x -0.3) is the world's y = 0.3, the base 0.1 m back on the empty rows' side
+    assert site.display_poses[0] == pytest.approx((0.95 - 0.70, 0.2, math.pi / 2))
+    assert site.display_poses[5] == pytest.approx((0.25, -0.4, math.pi / 2))
     assert len(site.slots) == 24 and site.container_name == "container"

@@ -129,8 +129,11 @@ BASE_SETTLE_S = 10.0  # (wall) then it goes on from where it stands
 # row's line towards the shelf's -x): the arm reaches the row's slots out to its right
 # between 0.3 and 0.55 m. From one place for all rows the far rows were 0.6-0.7 m off and
 # placements stopped short; facing the shelf from 0.75 m, the elbow rose into the board above.
+# It stands on the side of the rows still empty (rows fill from -x; the base faces the full
+# ones): from the other side, reaching back to a row's front slot, the arm's links swept the
+# front ball of the row before 20-30 mm aside (5 of 24 in a whole layout).
 DISPLAY_BACK_M = 0.70
-DISPLAY_ALONG_M = 0.10
+DISPLAY_ALONG_M = -0.10
 # The base before the container's long side, facing it: from here the arm reaches its far
 # corner at 0.78 m (a grasp there stopped short 20 mm above the balls, three times; the
 # planner then takes from the column's other end). Nearer, turning in, the chassis stuck on a

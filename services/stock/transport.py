@@ -106,10 +106,10 @@ def grasp_pose(
     xy = centre[:2] + plan.tcp_offset_m * axis
     inside, moved = safe_area(layout, plan.opening_m, cfg).clamp(xy)
     z = floor_z_m + max(tallest_m, cfg.wall_top_m) + cfg.pad_clear_m
-    # The closing axis along the columns, the TCP's y against the items' fronts (of the two
-    # hand turns that close alike, the one that sets them down at the shelf, fronts out, with
-    # the wrist as it carried them: turned the other way, the wrist's half turn over the
-    # board pushed it 4-5 mm into the shelf a placement).
+    # The closing axis along the columns, the TCP's y against the items' fronts (front_y -1):
+    # place_pose turns the TCP's y against the slot's front, so they go down fronts out; where
+    # that turns the hand half round between crate and shelf, the pick's carry move makes the
+    # turn over the grasp, on its own.
     fronts = axis if layout.labels_toward == "+x" else -axis
     tcp = np.eye(4)
     tcp[:3, :3] = top_down_tcp(math.atan2(-fronts[0], fronts[1]))  # (its y: -fronts)

@@ -28,7 +28,7 @@ from services.bus.rpc import RpcError
 from services.calibration.file import calibration_path, load_calibration
 from services.evaluator.stock import fallen, score_slots, shelf_picture
 from services.perception.container_layout import container_layout
-from services.stock.flow import Request, StockConfig, TransportOutcome, stock_site
+from services.stock.flow import Request, StockConfig, TransportOutcome
 from services.stock.report import (
     PAPER_TABLE_I,
     StockReport,
@@ -38,6 +38,7 @@ from services.stock.report import (
     trial_times,
 )
 from services.stock.service import StockService
+from services.stock.site import stock_site
 from services.stock.task import TASK
 from services.task.errors import StepFailed
 from services.task.record import RunRecord, TrialResult, seconds

@@ -18,9 +18,10 @@ from services.evaluator.stock import fallen, score_slots
 from services.perception.container_layout import container_layout
 from services.robots.ur5e import UR5E
 from services.stock import transport as tp
-from services.stock.flow import TransportOutcome, shelf_pose, stock_site
+from services.stock.flow import TransportOutcome
 from services.stock.grasp_plan import GraspPlan
 from services.stock.report import by_n, by_request, grasp_ok, trial_times
+from services.stock.site import shelf_pose, stock_site
 from services.task.record import TrialResult
 from services.world.display import display_positions
 from services.world.shelf import slide_out_direction

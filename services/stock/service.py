@@ -9,7 +9,8 @@ from collections.abc import Callable
 import numpy as np
 
 from services.robots.ur5e import UR5E
-from services.stock.flow import Request, StockConfig, StockRun, StockSite, TransportOutcome
+from services.stock.flow import Request, StockConfig, StockRun, TransportOutcome
+from services.stock.site import StockSite
 from services.stock.task import TASK
 from services.task.runner import TaskEvent
 from services.task.service import TaskService

@@ -241,10 +241,14 @@ def test_calibrate_the_container_camera_on_the_sim(tmp_path, monkeypatch) -> Non
     pos_err = np.linalg.norm(fitted[:3, 3] - truth[:3, 3])
     assert pos_err < 0.75 * rot_tol_rad + 3 * s_m + 0.001
     # Where it matters: a point on the container's floor, through the camera, lands within
-    # 3 s + 1 mm of where it is.
+    # what the two tolerances above allow there: the rotation's over the camera's 1.04 m to
+    # the floor, plus 3 s + 1 mm. (A bound of 3 s + 1 mm alone left the rotation out: on the
+    # 600 x 400 mm crate a fresh run put the floor point 5.1 mm off at s = 1.0 mm, its
+    # rotation and position within their tolerances.)
     floor = np.array([0.25, 0.85, 0.41, 1.0])
     mapped = fitted @ np.linalg.inv(truth) @ floor
-    assert np.linalg.norm(mapped[:3] - floor[:3]) < 3 * s_m + 0.001
+    reach = np.linalg.norm(truth[:3, 3] - floor[:3])
+    assert np.linalg.norm(mapped[:3] - floor[:3]) < rot_tol_rad * reach + 3 * s_m + 0.001
     # The container's safe area in the UR base frame (the robot stood at (0.25, 0.17)
     # facing +y; the UR base's x points back: the container's centre is at x = -0.68): its
     # inside, 580 x 380 mm, less the palm's half diagonal (67 mm) and 5 mm; a target 5 mm

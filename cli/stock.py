@@ -330,7 +330,7 @@ def experiment(
     seed: Annotated[int, typer.Option(help="First set's seed.")] = 0,
     whole: Annotated[
         bool,
-        typer.Option(help="Also stock the whole container (27) and time it (FCSC: 54 in 10 min)."),
+        typer.Option(help="Also stock the whole layout (24) and time it (FCSC: 54 in 10 min)."),
     ] = False,
     out: Annotated[Path, typer.Option(help="Where the runs go.")] = Path("runs/experiment_stock"),
     realtime_factor: Annotated[float, typer.Option(help="Sim speed target.")] = 0.0,

@@ -56,10 +56,10 @@ class SlotCheck:
     row: int
     index: int
     seen: bool  # the slot was in view (the group's front item)
-    item: str | None  # the product located nearest (within 50 mm)
-    distance_mm: float | None  # from the slot, horizontally (None: none located)
-    tilt_deg: float | None
     ok: bool | None  # None: not seen
+    item: str | None = None  # the product located nearest (within 50 mm)
+    distance_mm: float | None = None  # from the slot, horizontally (None: none located)
+    tilt_deg: float | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -121,48 +121,26 @@ def check_slots(
     out = []
     for s in sorted(slots, key=lambda s: s.index):
         if s is not front:
-            out.append(
-                SlotCheck(
-                    row=s.row,
-                    index=s.index,
-                    seen=False,
-                    item=None,
-                    distance_mm=None,
-                    tilt_deg=None,
-                    ok=None,
-                )
-            )
+            out.append(SlotCheck(row=s.row, index=s.index, seen=False, ok=None))
             continue
-        cands = [p for p in located if p.type == s.type]
         target = np.asarray(s.world_xyz_m[:2], float)
-
-        def dist(p: LocatedProduct, target=target) -> float:
-            return float(np.linalg.norm(p.product_to_world.numpy()[:2, 3] - target))
-
-        near = min(cands, key=dist, default=None)
-        if near is None:
-            out.append(
-                SlotCheck(
-                    row=s.row,
-                    index=s.index,
-                    seen=True,
-                    item=None,
-                    distance_mm=None,
-                    tilt_deg=None,
-                    ok=False,
-                )
-            )
+        poses = [p.product_to_world.numpy() for p in located if p.type == s.type]
+        names = [p.name for p in located if p.type == s.type]
+        dists = [float(np.linalg.norm(t[:2, 3] - target)) for t in poses]
+        if not dists:
+            out.append(SlotCheck(row=s.row, index=s.index, seen=True, ok=False))
             continue
-        d, tilt = dist(near), _tilt_deg(near.product_to_world.numpy())
+        i = int(np.argmin(dists))
+        d, tilt = dists[i], _tilt_deg(poses[i])
         out.append(
             SlotCheck(
                 row=s.row,
                 index=s.index,
                 seen=True,
-                item=near.name if d <= 0.05 else None,
+                ok=d <= cfg.tolerance_m and tilt <= cfg.max_tilt_deg,
+                item=names[i] if d <= 0.05 else None,
                 distance_mm=d * 1e3,
                 tilt_deg=tilt,
-                ok=d <= cfg.tolerance_m and tilt <= cfg.max_tilt_deg,
             )
         )
     return out
